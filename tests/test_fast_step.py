@@ -1,8 +1,8 @@
 """Controller.step's fast path against the generic compiled kernel and the numpy reference.
 
 ``Controller.step`` calls a kind's own compiled entry (fewer arguments than the
-generic ``controller_step``) for NSMC and PD. It must return exactly the torques,
-diagnostics and learned state of ``controller_step``, write them into the same
+registered uniform-signature kernel) for NSMC and PD. It must return exactly the torques,
+diagnostics and learned state of that kernel, write them into the same
 internal buffer every call, and accept the array forms the generic kernel accepts.
 """
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from nsmc.controllers import NSMC, PD, SMC, ComputedTorque, check_controller
-from nsmc.controllers._kernels import controller_step
+from nsmc.controllers.registry import spec_of
 from nsmc.plants import TwoLinkArm
 from nsmc.reference import NSMCReference
 
@@ -49,18 +49,18 @@ def test_step_equals_generic_kernel_bit_for_bit(name):
     m = int(ctrl.n_joints)
     ctrl.reset(7)
     p, s = ctrl.params_.copy(), ctrl.state_.copy()
-    tau_k, diag_k = np.zeros(m), np.zeros_like(ctrl._diag)
+    tau_k, diag_k = np.zeros(m), np.zeros_like(ctrl.diagnostics_buffer)
     M, h = np.zeros((m, m)), np.zeros(m)
-    nominal = ctrl.get_params().get("nominal")
+    nominal = getattr(ctrl, "nominal", None)
     for k, (q, dq, qd, dqd, ddqd) in enumerate(_inputs(m, 300)):
         t = 0.002 * k
         tau = ctrl.step(t, q, dq, qd, dqd, ddqd)
         if ctrl.needs_model:
             M[...] = nominal.mass_matrix(q)
             h[...] = nominal.bias(q, dq)
-        controller_step(ctrl.kind, p, s, t, q, dq, qd, dqd, ddqd, M, h, tau_k, diag_k)
+        spec_of(type(ctrl)).kernel(p, s, t, q, dq, qd, dqd, ddqd, M, h, tau_k, diag_k)
         assert np.array_equal(tau, tau_k), f"torque differs at step {k}"
-        assert np.array_equal(ctrl._diag, diag_k), f"diagnostics differ at step {k}"
+        assert np.array_equal(ctrl.diagnostics_buffer, diag_k), f"diagnostics differ at step {k}"
     assert np.array_equal(ctrl.state_, s), "learned state differs after the sequence"
     assert np.abs(tau_k).max() > 0.0
 

@@ -10,7 +10,7 @@ import pytest
 from nsmc.controllers import NSMC, PD, SMC, ComputedTorque, Controller
 from nsmc.errors import ConfigError
 from nsmc.plants import PlantBase, TwoLinkArm
-from nsmc.sim import SimOptions, simulate, simulate_batch
+from nsmc.sim import SimOptions, SimulationResult, simulate, simulate_batch
 from nsmc.trajectories import Sinusoid, paper_reference
 
 ARM = TwoLinkArm.paper()
@@ -429,9 +429,8 @@ def test_batch_equals_single_runs_bit_for_bit():
     out = simulate_batch(PLANTS, controllers, REF, 1.0, initial_errors=ERRORS, seeds=SEEDS)
     n = 0
     for b, r, c in _batch_matches_single_runs(out, SimOptions(), NSMC.paper):
-        diag = np.concatenate([r.diagnostics[k].reshape(r.t.size, -1)
-                               for k in ("S", "U_eq", "U_c", "G", "K")], axis=1)
-        assert np.array_equal(out["diag"][b], diag)
+        for k in ("S", "U_eq", "U_c", "G", "K"):
+            assert np.array_equal(out.diagnostics[k][b], r.diagnostics[k]), k
         assert np.array_equal(controllers[b].state_, c.state_)  # learned state written back
         n += 1
     assert n == len(PLANTS)
@@ -463,8 +462,39 @@ def test_batch_error_statistics_without_recording():
     assert np.array_equal(stat["x_final"], full["x_final"])
 
 
+def test_batch_item_is_the_single_run_result():
+    """batch[b] is a SimulationResult equal to simulate's, loop memories included."""
+    out = simulate_batch(PLANTS, [NSMC.paper() for _ in PLANTS], REF, 0.5,
+                         initial_errors=ERRORS, seeds=SEEDS)
+    assert len(out) == len(PLANTS)
+    for b, run in enumerate(out):
+        single = simulate(PLANTS[b], NSMC.paper(), REF, 0.5, initial_error=ERRORS[b],
+                          seed=SEEDS[b])
+        assert isinstance(run, SimulationResult) and run.success
+        for f in RECORDED:
+            assert np.array_equal(getattr(run, f), getattr(single, f)), (b, f)
+        for k, v in single.diagnostics.items():
+            assert np.array_equal(run.diagnostics[k], v), (b, k)
+        assert run.loop_state.k == single.loop_state.k
+        assert np.array_equal(run.loop_state.q_meas_prev, single.loop_state.q_meas_prev)
+        assert run.params["controller"]["params"] == single.params["controller"]["params"]
+
+
+def test_batch_broadcasts_a_single_plant_or_controller():
+    """One plant or one controller stands for all B runs (as mujoco.rollout broadcasts
+    singleton inputs); a single controller is cloned so each run learns on its own."""
+    per_run = simulate_batch([ARM] * 3, [NSMC.paper() for _ in range(3)], REF, 0.3,
+                             initial_errors=ERRORS[:3], seeds=[0, 1, 2])
+    c = NSMC.paper()
+    broadcast = simulate_batch(ARM, c, REF, 0.3, initial_errors=ERRORS[:3], seeds=[0, 1, 2])
+    assert len(broadcast) == 3
+    for f in ("q", "u", "x_final"):
+        assert np.array_equal(getattr(per_run, f), getattr(broadcast, f)), f
+    assert not np.array_equal(broadcast.q[0], broadcast.q[1])
+
+
 def test_batch_rejects_mixed_inputs():
     with pytest.raises(ConfigError):
-        simulate_batch([ARM, ARM], [NSMC.paper()], REF, 0.1)
+        simulate_batch([ARM, ARM, ARM], [NSMC.paper(), NSMC.paper()], REF, 0.1)
     with pytest.raises(ConfigError):
         simulate_batch([ARM, ARM], [NSMC.paper(), PD()], REF, 0.1)

@@ -27,7 +27,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from .atomic import atomic_path
+from .io import atomic_path
 from .metrics import chattering_index
 from .sim.result import SimulationResult
 

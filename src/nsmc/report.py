@@ -15,7 +15,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from .atomic import FILE_MODE, atomic_write_text  # noqa: F401  (re-exported)
+from .io import FILE_MODE, atomic_write_text  # noqa: F401  (re-exported)
 from .metrics import SUMMARY_KEYS
 
 # per-joint metrics, in table order: key, column title, format

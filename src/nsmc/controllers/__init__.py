@@ -1,8 +1,24 @@
-"""Controllers: NSMC (the paper) and baselines, one interface for simulation and hardware."""
+"""Controllers: NSMC (the paper) and baselines, one interface for simulation and hardware.
 
-from .base import Controller, check_controller, split_diagnostics
-from .classical import PD, SMC, ComputedTorque
+Each controller is one module that registers itself (:mod:`.registry`); importing this
+package registers the built-in ones.
+"""
+
+from .base import Capabilities, Controller, split_diagnostics
+from .checks import check_controller
+from .computed_torque import ComputedTorque
+from .layout import StateLayout
 from .nsmc import NSMC
+from .pd import PD
+from .registry import (
+    build_controller,
+    controller_specs,
+    presets,
+    register_controller,
+    register_preset,
+)
+from .smc import SMC
 
-__all__ = ["NSMC", "PD", "SMC", "ComputedTorque", "Controller", "check_controller",
-           "split_diagnostics"]
+__all__ = ["NSMC", "PD", "SMC", "Capabilities", "ComputedTorque", "Controller",
+           "StateLayout", "build_controller", "check_controller", "controller_specs",
+           "presets", "register_controller", "register_preset", "split_diagnostics"]

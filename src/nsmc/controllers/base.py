@@ -1,56 +1,174 @@
 """The controller interface shared by simulation and hardware loops.
 
-A controller is constructed from hyperparameters only (stored as given, keyword-only,
-as scikit-learn estimators do). ``reset(seed)`` builds its compiled parameter vector
-and its learned state; ``step`` maps what a robot gives at a sample instant
-(t, measured q and q', q_d, q_d', q_d'') to joint torques, writing into preallocated
-buffers: it allocates nothing per call, prints nothing and never sees the simulated
-plant. A model-based controller is given its own *nominal* model.
+A controller is constructed from hyperparameters only, keyword-only and stored as
+given (scikit-learn's estimator convention): :meth:`Controller.get_params` reads the
+*live* attributes named by the constructor's signature, so what a result records is
+what ran; :meth:`set_params` and :meth:`clone` work as in scikit-learn.
+``reset(seed)`` validates the hyperparameters, builds the compiled parameter vector
+``params_`` and the learned state ``state_``; ``step`` maps what a robot gives at a
+sample instant (t, measured q and q', q_d, q_d', q_d'') to joint torques, writing into
+preallocated buffers: it allocates nothing per call, prints nothing and never sees the
+simulated plant. A model-based controller is given its own *nominal* model (the public
+attribute ``nominal``).
+
+A built-in controller is one module: its class, decorated with
+:func:`nsmc.controllers.registry.register_controller`, which names its compiled step;
+that registration alone makes it known to the compiled loop, configs, sweeps and the
+conformance tests (docs/architecture.md). A controller written in Python overrides
+:meth:`step` instead and runs on the Python engine.
 
 Learned state (NN1 weights, adapted G and K, integrators) is kept in ``state_``, a
-flat vector, apart from the hyperparameters; :meth:`get_state`/:meth:`set_state` and
-:meth:`save_state`/:meth:`load_state` expose it by name for warm starts.
+flat vector, apart from the hyperparameters; its named blocks are declared once by the
+controller's :meth:`state_layout`, and :meth:`get_state`/:meth:`set_state` and
+:meth:`save_state`/:meth:`load_state` expose them by name for warm starts.
+
+Diagnostics vector (length 3m + 3m^2, every controller): [S (m), U_eq (m), U_c (m),
+G (m x 2m), K (m x m)]; zeros where a controller has no such term.
 """
 
 from __future__ import annotations
 
+import copy
+import inspect
 import json
 import os
 from abc import ABC, abstractmethod
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..atomic import atomic_path
-from ._kernels import KIND_NSMC, KIND_PD, _nsmc_step, _pd_step, controller_step, n_diag
+from ..errors import ConfigError, real_array
+from ..io import atomic_path, to_jsonable
+from .layout import StateLayout
 
 FloatArray = np.ndarray
 
 
-class Controller(ABC):
-    """Base class. Subclasses set ``kind``, ``n_joints`` and implement ``_build``."""
+def n_diag(m: int) -> int:
+    """Length of the diagnostics vector for m joints."""
+    return 3 * m + 3 * m * m
 
-    kind: int = -1
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a controller has, for metrics, reports and the simulator.
+
+    Attributes
+    ----------
+    needs_model : bool
+        It is handed a nominal model (``mass_matrix``, ``bias``).
+    sliding_variable : bool
+        Its diagnostics carry a sliding variable S (reaching time is defined).
+    equivalent_control : bool
+        Its diagnostics carry an equivalent-control term U_eq (its model's, or an
+        estimate), which equivalent-control metrics compare with the true one.
+    learns : bool
+        Its learned state changes while it runs.
+    """
+
     needs_model: bool = False
-    name: str = "controller"
-    # every subclass stores n_joints as a hyperparameter (set by _store)
-    n_joints: int
+    sliding_variable: bool = False
+    equivalent_control: bool = False
+    learns: bool = False
 
-    # --- construction helpers --------------------------------------------------------
-    def get_params(self) -> dict[str, Any]:
-        """Hyperparameters as given at construction."""
-        return dict(self._hyper)
+    def to_dict(self) -> dict[str, bool]:
+        return asdict(self)
+
+
+class Controller(ABC):
+    """Base class of every controller.
+
+    A subclass either is registered with a compiled step (``@register_controller``) or
+    overrides :meth:`step` in Python; constructing one that does neither is refused.
+    Subclasses implement ``_build(seed) -> (p, s)`` and store every constructor
+    argument as an attribute of the same name.
+    """
+
+    #: config kind name, set by ``register_controller``
+    kind: str = ""
+    #: short name used in result records and error fields
+    name: str = "controller"
+    needs_model: bool = False
+    n_joints: int
+    params_: np.ndarray | None
+    state_: np.ndarray | None
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Controller:
+        from .registry import spec_of
+
+        if spec_of(cls) is None and cls.step is Controller.step:
+            raise TypeError(
+                f"{cls.__name__} has no compiled step: register it with "
+                f"@register_controller(kind=..., kernel=...) (nsmc.controllers.registry) "
+                f"or override step() in Python")
+        obj = super().__new__(cls)
+        obj.params_ = None
+        obj.state_ = None
+        return obj
 
     def _store(self, **hyper: Any) -> None:
-        self._hyper = hyper
+        """Store the constructor's arguments as attributes of the same names."""
         for k, v in hyper.items():
             setattr(self, k, v)
-        self.params_: np.ndarray | None = None
-        self.state_: np.ndarray | None = None
+
+    # --- hyperparameters (scikit-learn semantics) -------------------------------------
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
+        return [p.name for p in sig.parameters.values()
+                if p.name != "self" and p.kind == p.KEYWORD_ONLY]
+
+    def get_params(self) -> dict[str, Any]:
+        """The hyperparameters as they are now (the live attributes named by the
+        constructor's signature), in signature order."""
+        return {k: getattr(self, k) for k in self._param_names()}
+
+    def set_params(self, **params: Any) -> Controller:
+        """Set hyperparameters by name (validated at the next :meth:`reset`); returns
+        self. Unknown names raise ConfigError."""
+        names = self._param_names()
+        for k, v in params.items():
+            if k not in names:
+                raise ConfigError(f"{self.name}.{k}", v, f"a hyperparameter: {', '.join(names)}")
+            setattr(self, k, v)
+        return self
+
+    def clone(self) -> Controller:
+        """A new, unreset controller with copies of the same hyperparameters (the
+        nominal model is shared: it is a constant model, not state)."""
+        kw = {k: (v if k == "nominal" else copy.deepcopy(v))
+              for k, v in self.get_params().items()}
+        return type(self)(**kw)
+
+    @classmethod
+    def build_for(cls, plant: Any, Ts: float, /, *, nominal_scale: float = 1.0,
+                  **hyper: Any) -> Controller:
+        """The default preset: this controller for ``plant`` at sample time ``Ts`` (s).
+
+        ``n_joints`` comes from the plant and ``Ts`` from the loop where the constructor
+        takes them; a model-based controller gets ``plant.nominal_copy(nominal_scale)``
+        as its own nominal model (a separate instance). Other hyperparameters keep their
+        defaults unless given in ``hyper``.
+        """
+        names = cls._param_names()
+        kw = dict(hyper)
+        if "n_joints" in names:
+            kw.setdefault("n_joints", int(plant.n_joints))
+        if "Ts" in names:
+            kw.setdefault("Ts", Ts)  # a config's own controller.Ts is kept (and checked)
+        if cls.needs_model:
+            kw["nominal"] = nominal_model(plant, nominal_scale)
+        return cls(**kw)
+
+    @property
+    def capabilities(self) -> Capabilities:
+        """What this controller has (override where it depends on hyperparameters)."""
+        return Capabilities(needs_model=self.needs_model)
 
     def __repr__(self) -> str:
-        args = ", ".join(f"{k}={v!r}" for k, v in self._hyper.items() if k != "nominal")
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items() if k != "nominal")
         return f"{type(self).__name__}({args})"
 
     # --- to implement ----------------------------------------------------------------
@@ -58,13 +176,15 @@ class Controller(ABC):
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         """Return (p, s): compiled hyperparameters and initial learned state + scratch."""
 
-    def _state_layout(self) -> dict[str, tuple[int, tuple[int, ...]]]:
-        """Named learned-state blocks: name -> (offset, shape) within ``state_``."""
-        return {}
+    def state_layout(self) -> StateLayout:
+        """Named learned-state blocks within ``state_`` (none by default)."""
+        return StateLayout(())
 
     # --- lifecycle -------------------------------------------------------------------
     def reset(self, seed: int | None = 0) -> Controller:
         """(Re)initialise learned state from ``seed``; allocate the step buffers."""
+        from .registry import spec_of
+
         self.params_, self.state_ = self._build(seed)  # validates the hyperparameters
         m = int(self.n_joints)
         self.seed_ = seed
@@ -72,6 +192,9 @@ class Controller(ABC):
         self._diag = np.zeros(n_diag(m))
         self._M = np.zeros((m, m))
         self._h = np.zeros(m)
+        spec = spec_of(type(self))
+        self._kernel = spec.kernel if spec is not None else None
+        self._fast = spec.fast_step if spec is not None else None
         return self
 
     def _ensure(self) -> None:
@@ -80,12 +203,12 @@ class Controller(ABC):
 
     # --- the step --------------------------------------------------------------------
     def nominal_terms(self, q: FloatArray, dq: FloatArray) -> None:
-        """Fill ``self._M`` and ``self._h`` from the nominal model (model-based only).
+        """Fill the M_hat and h_hat buffers from the nominal model (model-based only).
 
         A model with ``mass_matrix_into(q, M)`` and ``bias_into(q, dq, h)`` (the
         compiled two-link arm) writes straight into the buffers: no allocation.
         """
-        nominal: Any = self._hyper.get("nominal")  # duck-typed model, see docstring
+        nominal: Any = getattr(self, "nominal", None)
         if hasattr(nominal, "mass_matrix_into"):
             nominal.mass_matrix_into(q, self._M)
             nominal.bias_into(q, dq, self._h)
@@ -106,20 +229,17 @@ class Controller(ABC):
         qd, dqd, ddqd : ndarray, shape (m,)
             Reference position (rad), velocity (rad/s), acceleration (rad/s^2).
         """
-        kind = self.kind
-        # Fast path: the laws that need neither t, q_d'' nor a model get their own compiled
-        # entry with fewer arguments; each array argument costs the dispatcher ~50 ns of
-        # type checks (docs/performance.md). Same kernel, same result as controller_step.
-        if kind == KIND_NSMC:
-            _nsmc_step(self.params_, self.state_, q, dq, qd, dqd, self._tau, self._diag)
-            return self._tau
-        if kind == KIND_PD:
-            _pd_step(self.params_, q, dq, qd, dqd, self._tau, self._diag)
+        # A law that needs neither t, q_d'' nor a model may register a compiled entry
+        # with fewer arguments: each array argument costs the dispatcher ~50 ns of type
+        # checks (docs/performance.md). Same kernel body, same result.
+        fast = self._fast
+        if fast is not None:
+            fast(self.params_, self.state_, q, dq, qd, dqd, self._tau, self._diag)
             return self._tau
         if self.needs_model:
             self.nominal_terms(q, dq)
-        controller_step(kind, self.params_, self.state_, t, q, dq, qd, dqd, ddqd,
-                        self._M, self._h, self._tau, self._diag)
+        self._kernel(self.params_, self.state_, t, q, dq, qd, dqd, ddqd, self._M, self._h,
+                     self._tau, self._diag)
         return self._tau
 
     __call__ = step
@@ -129,34 +249,30 @@ class Controller(ABC):
         """Views of the last step's S, U_eq, U_c (m,), G (m, 2m), K (m, m)."""
         return split_diagnostics(self._diag, int(self.n_joints))
 
+    @property
+    def diagnostics_buffer(self) -> np.ndarray:
+        """The flat diagnostics vector the last step wrote (a view, see module doc)."""
+        return self._diag
+
     # --- learned state ---------------------------------------------------------------
     def get_state(self) -> dict[str, np.ndarray]:
         """Copies of the learned state blocks, by name."""
         self._ensure()
         assert self.state_ is not None
-        return {k: self.state_[o: o + int(np.prod(shp))].reshape(shp).copy()
-                for k, (o, shp) in self._state_layout().items()}
+        return {k: v.copy() for k, v in self.state_layout().views(self.state_).items()}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         """Load learned state blocks (shapes must match this controller's)."""
         self._ensure()
         assert self.state_ is not None
-        layout = self._state_layout()
-        for k, v in state.items():
-            if k not in layout:
-                raise ValueError(f"state block {k!r} is not one of {sorted(layout)}")
-            o, shp = layout[k]
-            v = np.asarray(v, dtype=float)
-            if v.shape != shp:
-                raise ValueError(f"state block {k!r} has shape {v.shape}, expected {shp}")
-            self.state_[o: o + v.size] = v.ravel()
+        self.state_layout().load(self.state_, state)
 
     def save_state(self, path: str | os.PathLike) -> None:
         """Write the learned state (npz) and the hyperparameters (JSON inside), atomically."""
         path = Path(path)
         state = self.get_state()
         meta = json.dumps({"controller": type(self).__name__,
-                           "params": _jsonable(self.get_params())})
+                           "params": to_jsonable(self.get_params())})
         # typed as Any: numpy's stub would otherwise match the block names against
         # savez's allow_pickle keyword
         arrays: dict[str, Any] = {"__meta__": np.array(meta), **state}
@@ -186,20 +302,7 @@ def split_diagnostics(diag: np.ndarray, m: int) -> dict[str, np.ndarray]:
     }
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, float | int | str | bool) or v is None:
-        return v
-    return repr(v)
-
-
+# --- validation helpers shared by the controller modules --------------------------------
 def as_matrix(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Validate a gain or limit as a finite float array of the given shape.
 
@@ -220,8 +323,6 @@ def as_matrix(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     ConfigError
         If ``value`` is not finite real numbers of that shape.
     """
-    from ..errors import ConfigError, real_array
-
     what = "a finite number" if shape == () else f"finite numbers of shape {shape}"
     shown = value.tolist() if isinstance(value, np.ndarray) else value  # for the message
     a = real_array(name, shown, what)
@@ -232,43 +333,32 @@ def as_matrix(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
-def check_controller(controller: Controller, seed: int = 0) -> None:
-    """Conformance check for a controller (raises AssertionError with a reason).
+def joint_count(name: str, n_joints: Any) -> int:
+    """m as int; ConfigError ``<name>.n_joints`` unless an integer >= 1."""
+    if not (isinstance(n_joints, int | np.integer) and not isinstance(n_joints, bool)
+            and n_joints >= 1):
+        raise ConfigError(f"{name}.n_joints", n_joints, "an integer >= 1")
+    return int(n_joints)
 
-    - reset(seed) gives the same state twice; output shape (m,) and finite;
-    - step does not modify its inputs and returns the same buffer each call
-      (no per-call allocation of the output);
-    - diagnostics have the documented shapes;
-    - learned state survives get_state/set_state exactly;
-    - hyperparameters are unchanged by reset and step.
-    """
-    m = int(controller.n_joints)
-    params_before = repr(controller.get_params())
-    controller.reset(seed)
-    assert controller.state_ is not None, "reset did not build the learned state"
-    s0 = controller.state_.copy()
-    controller.reset(seed)
-    assert controller.state_ is not None, "reset did not build the learned state"
-    assert np.array_equal(s0, controller.state_), "reset(seed) is not deterministic"
-    rng = np.random.default_rng(seed)
-    out_ids = set()
-    for k in range(20):
-        args = [rng.uniform(-1, 1, m) for _ in range(5)]
-        copies = [a.copy() for a in args]
-        tau = controller.step(k * 0.002, *args)
-        out_ids.add(id(tau))
-        assert np.shape(tau) == (m,), f"step returned shape {np.shape(tau)}"
-        assert np.all(np.isfinite(tau)), "step returned non-finite torque"
-        for a, c in zip(args, copies, strict=True):
-            assert np.array_equal(a, c), "step modified its inputs"
-    assert len(out_ids) == 1, "step allocated a new output array per call"
-    d = controller.diagnostics
-    for key, shp in {"S": (m,), "U_eq": (m,), "U_c": (m,), "G": (m, 2 * m),
-                     "K": (m, m)}.items():
-        assert d[key].shape == shp, f"diagnostics[{key!r}] shape {d[key].shape} != {shp}"
-    st = controller.get_state()
-    assert controller.state_ is not None
-    s_before = controller.state_.copy()
-    controller.set_state(st)
-    assert np.array_equal(controller.state_, s_before), "set_state(get_state()) changed state"
-    assert repr(controller.get_params()) == params_before, "hyperparameters changed"
+
+def nominal_model(plant: Any, scale: float = 1.0) -> Any:
+    """A model-based controller's own model of ``plant``: ``plant.nominal_copy(scale)``
+    (a separate instance; scale multiplies inertias and friction, 1 = exact)."""
+    if not (isinstance(scale, int | float) and not isinstance(scale, bool)
+            and np.isfinite(scale) and scale > 0):
+        raise ConfigError("controller.nominal_scale", scale, "a factor > 0")
+    if not hasattr(plant, "nominal_copy"):
+        raise ConfigError("controller.kind", "model-based",
+                          f"a plant that can provide a nominal model (nominal_copy), not "
+                          f"{type(plant).__name__}")
+    return plant.nominal_copy(float(scale))
+
+
+def check_nominal(name: str, nominal: Any, m: int) -> None:
+    """ConfigError ``<name>.nominal`` unless a model with ``mass_matrix``/``bias`` of m
+    joints."""
+    if nominal is None or not (hasattr(nominal, "mass_matrix") and hasattr(nominal, "bias")):
+        raise ConfigError(f"{name}.nominal", nominal,
+                          "a nominal model with mass_matrix(q) and bias(q, dq)")
+    if int(getattr(nominal, "n_joints", m)) != m:
+        raise ConfigError(f"{name}.nominal", nominal, f"a model with {m} joints")

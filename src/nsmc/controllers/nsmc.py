@@ -43,26 +43,279 @@ from typing import Any
 
 import numpy as np
 
+from ..compiled import kernel
 from ..errors import ConfigError
-from . import _kernels as kr
-from .base import Controller, as_matrix
-
-# Published values (EQUATIONS.md, "Published experimental values")
-PAPER_G_INIT = ((20.0, 0.0, 1.0, 0.0), (0.0, 20.0, 0.0, 1.0))
-PAPER_G_MAX = ((100.0, 0.0, 5.0, 0.0), (0.0, 100.0, 0.0, 5.0))
-PAPER_G_MIN = ((1.0, 0.0, 0.5, 0.0), (0.0, 1.0, 0.0, 0.5))
-PAPER_K_INIT = ((400.0, 0.0), (0.0, 135.0))
-PAPER_K_MAX = ((500.0, 1.0), (1.0, 200.0))
-PAPER_K_MIN = ((20.0, -1.0), (-1.0, 1.0))
-PAPER_GAMMAS = (10.0, 1.0, 0.5, 1e-4)
-PAPER_MU = 0.04
-PAPER_TS = 0.002
+from .base import Capabilities, Controller, as_matrix
+from .layout import StateLayout
+from .paper_values import (
+    PAPER_G_INIT,
+    PAPER_G_MAX,
+    PAPER_G_MIN,
+    PAPER_GAMMAS,
+    PAPER_K_INIT,
+    PAPER_K_MAX,
+    PAPER_K_MIN,
+    PAPER_MU,
+    PAPER_TS,
+)
+from .registry import register_controller, register_preset
+from .switching import shifted_sigmoid
 
 NN2_INCREMENTS = ("per_sample", "rate")
 INTEGRALS = ("rectangle", "trapezoid")
 NN1_DERIVATIVES = ("printed", "exact")
 
 
+# --------------------------------------------------------------------------------------
+# The compiled step (22)-(42): p holds the hyperparameters, s the learned state + scratch
+# --------------------------------------------------------------------------------------
+# scalar slots of p
+NP_M = 0
+NP_MU = 1
+NP_G1, NP_G2, NP_G3, NP_G4 = 2, 3, 4, 5
+NP_SB = 6
+NP_NN2_SCALE = 7  # 1 (per-sample increments) or Ts (rates)
+NP_HIDDEN_FACTOR = 8  # 1 as printed in (30), 0.5 exact derivative
+NP_BIAS = 9  # 1: NN1 has bias inputs
+NP_INT_MODE = 10  # 0 rectangle, 1 trapezoid
+NP_INT_LEAK = 11  # 1/s
+NP_INT_RESET = 12  # 1: reset Int h(S_i) when S_i enters the boundary layer
+NP_STOP_ERR = 13  # rad; 0 never stop
+NP_TS = 14
+NP_LEARN_NN1 = 15
+NP_USE_NN1 = 16
+NP_ADAPT_NN2 = 17
+NP_BL_RULE = 18  # 1: (38),(42) boundary layer; 0: (37),(41) everywhere
+NP_NN1_OUT_FACTOR = 19  # 0.5 as printed in (28)
+NP_HEADER = 24
+
+
+@kernel(inline=True)
+def nsmc_p_offsets(m):
+    """Offsets in p: U_max, Z_max, G_min, G_max, K_min, K_max, G_mask, K_mask, end."""
+    n = 2 * m
+    o_umax = NP_HEADER
+    o_zmax = o_umax + m
+    o_gmin = o_zmax + 2 * n
+    o_gmax = o_gmin + m * n
+    o_kmin = o_gmax + m * n
+    o_kmax = o_kmin + m * m
+    o_gmask = o_kmax + m * m
+    o_kmask = o_gmask + m * n
+    end = o_kmask + m * m
+    return o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, end
+
+
+#: the learned state (first N_LEARNED blocks) and scratch of ``s``, in storage order:
+#: the one declaration of NSMC's state layout (shapes by :func:`nsmc_state_shapes`)
+STATE_BLOCKS = ("W_z", "W_y", "G", "K", "int_h", "h_prev", "S_prev", "count",
+                "Z", "Y", "dy", "E")
+N_LEARNED = 8
+#: blocks that are vectors (stored with one column in nsmc_state_shapes)
+VECTOR_BLOCKS = ("int_h", "h_prev", "S_prev", "count", "Z", "Y", "dy", "E")
+
+
+@kernel(inline=True)
+def nsmc_state_shapes(m):
+    """(rows, cols) of each block of STATE_BLOCKS for m joints (n = 2m states):
+    W_z (4n, 2n + 1) hidden weights with bias column, W_y (m, 4n + 1) output weights,
+    G (m, n), K (m, m), Int h(S), h(S) and S of the previous sample (m), the sample
+    count; scratch: Z (2n + 1), hidden outputs Y (4n + 1), output deltas (m), E (n)."""
+    n = 2 * m
+    nz = 2 * n + 1  # inputs + bias input
+    nh = 4 * n + 1  # hidden + bias unit
+    return ((4 * n, nz), (m, nh), (m, n), (m, m), (m, 1), (m, 1), (m, 1), (1, 1),
+            (nz, 1), (nh, 1), (m, 1), (n, 1))
+
+
+@kernel(inline=True)
+def nsmc_s_offsets(m):
+    """Offsets in s of the STATE_BLOCKS, then the total length."""
+    b = nsmc_state_shapes(m)
+    o_wz = 0
+    o_wy = o_wz + b[0][0] * b[0][1]
+    o_g = o_wy + b[1][0] * b[1][1]
+    o_k = o_g + b[2][0] * b[2][1]
+    o_int = o_k + b[3][0] * b[3][1]
+    o_hprev = o_int + b[4][0] * b[4][1]
+    o_sprev = o_hprev + b[5][0] * b[5][1]
+    o_count = o_sprev + b[6][0] * b[6][1]
+    o_z = o_count + b[7][0] * b[7][1]
+    o_y = o_z + b[8][0] * b[8][1]
+    o_dy = o_y + b[9][0] * b[9][1]
+    o_e = o_dy + b[10][0] * b[10][1]
+    end = o_e + b[11][0] * b[11][1]
+    return o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count, o_z, o_y, o_dy, o_e, end
+
+
+@kernel
+def nsmc_fast_step(p, s, q, dq, qd, dqd, tau, diag):
+    m = int(p[NP_M])
+    # A literal m = 2 (the paper's arm) gives LLVM constant trip counts and offsets to
+    # unroll with; the floating-point operations and their order are the same.
+    if m == 2:
+        nsmc_core(p, s, q, dq, qd, dqd, tau, diag, 2)
+    else:
+        nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m)
+
+
+@kernel
+def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
+    n = 2 * m
+    nz = 2 * n + 1
+    nh = 4 * n + 1
+    o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, _ = nsmc_p_offsets(m)
+    (o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count,
+     o_z, o_y, o_dy, o_e, _) = nsmc_s_offsets(m)
+    Ts = p[NP_TS]
+    Sb = p[NP_SB]
+    d_S = 0
+    d_ueq = m
+    d_uc = 2 * m
+    d_g = 3 * m
+    d_k = 3 * m + m * n
+
+    # ---- state error E = X_d - X (5), sliding variables S = G E, U_c = K h(S) (17)
+    for i in range(m):
+        s[o_e + i] = qd[i] - q[i]
+        s[o_e + m + i] = dqd[i] - dq[i]
+    for j in range(m):
+        S = 0.0
+        for i in range(n):
+            S += s[o_g + j * n + i] * s[o_e + i]
+        diag[d_S + j] = S
+    # ---- NN2: integral of h(S_i) (discretisation, leak and reset are named options);
+    # h(S_i) is computed once here and kept in the h_prev slot for U_c and adaptation
+    for i in range(m):
+        hS = shifted_sigmoid(diag[d_S + i])
+        if p[NP_INT_RESET] != 0.0 and abs(s[o_sprev + i]) >= Sb and abs(diag[d_S + i]) < Sb:
+            s[o_int + i] = 0.0
+        if p[NP_INT_LEAK] != 0.0:
+            s[o_int + i] *= 1.0 - p[NP_INT_LEAK] * Ts
+        if p[NP_INT_MODE] == 1.0 and s[o_count] > 0.0:
+            s[o_int + i] += 0.5 * Ts * (hS + s[o_hprev + i])
+        else:
+            s[o_int + i] += Ts * hS
+        s[o_hprev + i] = hS
+        s[o_sprev + i] = diag[d_S + i]
+    s[o_count] += 1.0
+    for j in range(m):
+        uc = 0.0
+        for i in range(m):
+            uc += s[o_k + j * m + i] * s[o_hprev + i]
+        diag[d_uc + j] = uc
+    # diagnostics: the gains that produced this sample's output (before adaptation)
+    for i in range(m * n):
+        diag[d_g + i] = s[o_g + i]
+    for i in range(m * m):
+        diag[d_k + i] = s[o_k + i]
+
+    # ---- NN1 forward (22)-(23); Z = [X_d; X] / Z_max (plus a bias input if enabled)
+    use_nn1 = p[NP_USE_NN1] != 0.0
+    if use_nn1:
+        for i in range(m):
+            s[o_z + i] = qd[i] / p[o_zmax + i]
+            s[o_z + m + i] = dqd[i] / p[o_zmax + m + i]
+            s[o_z + n + i] = q[i] / p[o_zmax + n + i]
+            s[o_z + n + m + i] = dq[i] / p[o_zmax + n + m + i]
+        s[o_z + 2 * n] = p[NP_BIAS]
+        for j in range(4 * n):
+            a = 0.0
+            for i in range(nz):
+                a += s[o_wz + j * nz + i] * s[o_z + i]
+            s[o_y + j] = shifted_sigmoid(a)
+        s[o_y + 4 * n] = p[NP_BIAS]
+    for j in range(m):
+        if use_nn1:
+            a = 0.0
+            for i in range(nh):
+                a += s[o_wy + j * nh + i] * s[o_y + i]
+            g = shifted_sigmoid(a)
+            diag[d_ueq + j] = p[o_umax + j] * g
+            # dy_j = (U_c,j / U_max,j) g'(Unet_j),  g' = (1 - g^2)/2   (27)-(28)
+            s[o_dy + j] = diag[d_uc + j] / p[o_umax + j] * p[NP_NN1_OUT_FACTOR] * (1.0 - g * g)
+        else:
+            diag[d_ueq + j] = 0.0
+            s[o_dy + j] = 0.0
+    for j in range(m):
+        tau[j] = diag[d_ueq + j] + diag[d_uc + j]  # (14)
+
+    # ---- NN1 update (25), (29)-(30): hidden deltas use W_y before its update
+    if use_nn1 and p[NP_LEARN_NN1] != 0.0:
+        mu = p[NP_MU]
+        hf = p[NP_HIDDEN_FACTOR]
+        for jh in range(4 * n):
+            back = 0.0
+            for k in range(m):
+                back += s[o_dy + k] * s[o_wy + k * nh + jh]
+            yj = s[o_y + jh]
+            dz = back * (1.0 - yj * yj) * hf
+            for i in range(nz):
+                s[o_wz + jh * nz + i] += mu * dz * s[o_z + i]
+        for j in range(m):
+            for i in range(nh):
+                s[o_wy + j * nh + i] += mu * s[o_dy + j] * s[o_y + i]
+
+    # ---- NN2 adaptation (37)/(38) for K and (41)/(42) for G, masked and clamped
+    adapt = p[NP_ADAPT_NN2] != 0.0
+    if adapt and p[NP_STOP_ERR] > 0.0:
+        small = True
+        for i in range(m):
+            if abs(s[o_e + i]) >= p[NP_STOP_ERR]:
+                small = False
+        if small:
+            adapt = False
+    if adapt:
+        sc = p[NP_NN2_SCALE]
+        g1 = p[NP_G1]
+        g2 = p[NP_G2]
+        g3 = p[NP_G3]
+        g4 = p[NP_G4]
+        bl = p[NP_BL_RULE] != 0.0
+        # G's update uses K before K's update; both use this sample's S and U_c
+        for j in range(m):
+            Sj = diag[d_S + j]
+            inside = (not bl) or (-Sb < Sj and Sj < Sb)
+            hj = s[o_hprev + j]  # h(S_j) of this sample
+            back = 0.0
+            for k in range(m):
+                back += diag[d_uc + k] * s[o_k + k * m + j]
+            for i in range(n):
+                idx = j * n + i
+                if p[o_gmask + idx] == 0.0:
+                    continue
+                Ei = s[o_e + i]
+                dG = -g3 * Sj * Ei
+                if inside:
+                    dG -= g4 * (1.0 - hj * hj) * Ei * back
+                v = s[o_g + idx] + sc * dG
+                lo = p[o_gmin + idx]
+                hi = p[o_gmax + idx]
+                s[o_g + idx] = lo if v < lo else (hi if v > hi else v)
+        for j in range(m):
+            Sj = diag[d_S + j]
+            inside = (not bl) or (-Sb < Sj and Sj < Sb)
+            for i in range(m):
+                idx = j * m + i
+                if p[o_kmask + idx] == 0.0:
+                    continue
+                dK = g1 * Sj * s[o_int + i]
+                if inside:
+                    dK -= g2 * diag[d_uc + j] * s[o_hprev + i]
+                v = s[o_k + idx] + sc * dK
+                lo = p[o_kmin + idx]
+                hi = p[o_kmax + idx]
+                s[o_k + idx] = lo if v < lo else (hi if v > hi else v)
+
+
+@kernel
+def nsmc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
+    """The uniform-signature entry of the compiled loops (t, q_d'' and the model unused)."""
+    nsmc_fast_step(p, s, q, dq, qd, dqd, tau, diag)
+
+
+# --------------------------------------------------------------------------------------
+@register_controller("nsmc", kernel=nsmc_step, fast_step=nsmc_fast_step, preset=False)
 class NSMC(Controller):
     """Neuro sliding mode controller for m joints.
 
@@ -98,7 +351,6 @@ class NSMC(Controller):
         NN1 weights start uniform in [-weight_init, weight_init] from the seed.
     """
 
-    kind = kr.KIND_NSMC
     name = "nsmc"
     # hyperparameters, stored as given by _store (array-likes are validated in _build)
     Ts: float
@@ -260,25 +512,25 @@ class NSMC(Controller):
         m = int(self.n_joints)
         n = 2 * m
         o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, p_end = \
-            kr.nsmc_p_offsets(m)
+            nsmc_p_offsets(m)
         p = np.zeros(p_end)
-        p[kr.NP_M] = m
-        p[kr.NP_MU] = self.mu
-        p[kr.NP_G1:kr.NP_G4 + 1] = v["gammas"]
-        p[kr.NP_SB] = self.boundary_layer
-        p[kr.NP_NN2_SCALE] = 1.0 if self.nn2_increments == "per_sample" else self.Ts
-        p[kr.NP_HIDDEN_FACTOR] = 1.0 if self.nn1_derivative == "printed" else 0.5
-        p[kr.NP_NN1_OUT_FACTOR] = 0.5
-        p[kr.NP_BIAS] = float(bool(self.nn1_bias))
-        p[kr.NP_INT_MODE] = INTEGRALS.index(self.integral)
-        p[kr.NP_INT_LEAK] = self.integral_leak
-        p[kr.NP_INT_RESET] = float(bool(self.integral_reset))
-        p[kr.NP_STOP_ERR] = self.adapt_stop_error
-        p[kr.NP_TS] = self.Ts
-        p[kr.NP_LEARN_NN1] = float(bool(self.learn_nn1))
-        p[kr.NP_USE_NN1] = float(bool(self.use_nn1))
-        p[kr.NP_ADAPT_NN2] = float(bool(self.adapt_nn2))
-        p[kr.NP_BL_RULE] = float(bool(self.boundary_layer_rule))
+        p[NP_M] = m
+        p[NP_MU] = self.mu
+        p[NP_G1:NP_G4 + 1] = v["gammas"]
+        p[NP_SB] = self.boundary_layer
+        p[NP_NN2_SCALE] = 1.0 if self.nn2_increments == "per_sample" else self.Ts
+        p[NP_HIDDEN_FACTOR] = 1.0 if self.nn1_derivative == "printed" else 0.5
+        p[NP_NN1_OUT_FACTOR] = 0.5
+        p[NP_BIAS] = float(bool(self.nn1_bias))
+        p[NP_INT_MODE] = INTEGRALS.index(self.integral)
+        p[NP_INT_LEAK] = self.integral_leak
+        p[NP_INT_RESET] = float(bool(self.integral_reset))
+        p[NP_STOP_ERR] = self.adapt_stop_error
+        p[NP_TS] = self.Ts
+        p[NP_LEARN_NN1] = float(bool(self.learn_nn1))
+        p[NP_USE_NN1] = float(bool(self.use_nn1))
+        p[NP_ADAPT_NN2] = float(bool(self.adapt_nn2))
+        p[NP_BL_RULE] = float(bool(self.boundary_layer_rule))
         p[o_umax:o_umax + m] = v["U_max"]
         p[o_zmax:o_zmax + 2 * n] = v["input_max"]
         p[o_gmin:o_gmin + m * n] = v["G_min"].ravel()
@@ -288,25 +540,32 @@ class NSMC(Controller):
         p[o_gmask:o_gmask + m * n] = (v["G_min"] != v["G_max"]).ravel()
         p[o_kmask:o_kmask + m * m] = (v["K_min"] != v["K_max"]).ravel()
 
-        o_wz, o_wy, o_g, o_k, *_rest, s_end = kr.nsmc_s_offsets(m)
-        s = np.zeros(s_end)
+        layout = self.state_layout()
+        s = np.zeros(layout.size)
         rng = np.random.default_rng(seed)
         a = self.weight_init
-        nz, nh = 2 * n + 1, 4 * n + 1
-        s[o_wz:o_wz + 4 * n * nz] = rng.uniform(-a, a, 4 * n * nz)
-        s[o_wy:o_wy + m * nh] = rng.uniform(-a, a, m * nh)
-        s[o_g:o_g + m * n] = v["G_init"].ravel()
-        s[o_k:o_k + m * m] = v["K_init"].ravel()
+        views = layout.views(s)
+        # drawn in this order from the seed: W_z, then W_y
+        views["W_z"][...] = rng.uniform(-a, a, views["W_z"].size).reshape(views["W_z"].shape)
+        views["W_y"][...] = rng.uniform(-a, a, views["W_y"].size).reshape(views["W_y"].shape)
+        views["G"][...] = v["G_init"]
+        views["K"][...] = v["K_init"]
         return p, s
 
-    def _state_layout(self) -> dict[str, tuple[int, tuple[int, ...]]]:
-        m = int(self.n_joints)
-        n = 2 * m
-        o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count, *_ = kr.nsmc_s_offsets(m)
-        return {"W_z": (o_wz, (4 * n, 2 * n + 1)), "W_y": (o_wy, (m, 4 * n + 1)),
-                "G": (o_g, (m, n)), "K": (o_k, (m, m)), "int_h": (o_int, (m,)),
-                "h_prev": (o_hprev, (m,)), "S_prev": (o_sprev, (m,)),
-                "count": (o_count, (1,))}
+    def state_layout(self) -> StateLayout:
+        """The blocks of ``state_`` (:data:`STATE_BLOCKS`, shapes :func:`nsmc_state_shapes`)."""
+        shapes = nsmc_state_shapes(int(self.n_joints))
+        return StateLayout([(name, (r,) if name in VECTOR_BLOCKS else (r, c))
+                            for name, (r, c) in zip(STATE_BLOCKS, shapes, strict=True)],
+                           n_learned=N_LEARNED)
+
+    @property
+    def capabilities(self) -> Capabilities:
+        """A sliding variable always; an equivalent-control term only with NN1 on; it
+        learns when NN1 learns or NN2 adapts. Never a model (C3)."""
+        return Capabilities(needs_model=False, sliding_variable=True,
+                            equivalent_control=bool(self.use_nn1),
+                            learns=bool(self.use_nn1 and self.learn_nn1) or bool(self.adapt_nn2))
 
 
 # The recommended preset, chosen from the measured comparison of the open points in
@@ -328,3 +587,39 @@ RECOMMENDED_OVERRIDES: dict[str, Any] = {
     # the base joint's U_eq_hat at ~0.4 relative error after 100 s; 0.2 reaches ~0.17.
     "mu": 0.2,
 }
+
+
+# --------------------------------------------------------------------------------------
+# Presets (config kinds)
+# --------------------------------------------------------------------------------------
+MODEL_FREE = {"use_nn1": False, "learn_nn1": False, "adapt_nn2": False}
+
+
+def _sized(plant: Any, Ts: float, preset: dict[str, Any], hyper: dict[str, Any]) -> NSMC:
+    """NSMC for ``plant``: the paper's values on a two-joint plant, the paper's 2-DOF
+    rule (:meth:`NSMC.for_joints`, U_max = the plant's torque limits) on any other;
+    then ``preset`` (except U_max and input_max, which the 2-DOF values do not carry
+    over to other arms), then the config's ``hyper``."""
+    m = int(plant.n_joints)
+    kw: dict[str, Any] = {"Ts": Ts}
+    if m == 2:
+        kw.update(preset)
+    else:
+        kw.update(NSMC.for_joints(m, U_max=np.asarray(plant.tau_max, float)).get_params())
+        kw.update({k: v for k, v in preset.items() if k not in MODEL_FREE
+                   and k not in ("U_max", "input_max")})
+        kw["Ts"] = Ts
+    kw.update(hyper)
+    if preset is MODEL_FREE:
+        kw.update(MODEL_FREE)
+    return NSMC(**kw)
+
+
+register_preset("nsmc", NSMC, lambda plant, Ts, /, **hyper: _sized(plant, Ts, {}, hyper),
+                description="NSMC, the faithful form (NSMC.paper())")
+register_preset("nsmc_recommended", NSMC,
+                lambda plant, Ts, /, **hyper: _sized(plant, Ts, RECOMMENDED_OVERRIDES, hyper),
+                description="NSMC, the recommended preset (NSMC.recommended())")
+register_preset("smc_model_free", NSMC,
+                lambda plant, Ts, /, **hyper: _sized(plant, Ts, MODEL_FREE, hyper),
+                description="U = K h(G E), fixed gains, no model (NSMC.model_free())")

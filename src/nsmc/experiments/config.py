@@ -6,8 +6,8 @@ A config names a plant, a controller, a reference and the loop's options::
     kind = "two_link"
     payload = 0.0            # two_link: any TwoLinkArmParams field, plus payload (kg)
 
-    [controller]             # kind: nsmc | nsmc_recommended | smc_model_free | pd |
-    kind = "nsmc"            #       computed_torque | smc
+    [controller]             # kind: any registered preset (nsmc.controllers.presets()):
+    kind = "nsmc"            #   nsmc | nsmc_recommended | smc_model_free | pd | smc | ...
     # any hyperparameter of that controller, e.g. mu = 0.1, switching = "sigmoid"
     # model-based kinds get a nominal model of the plant: nominal_scale = 1.0
 
@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers import NSMC, PD, SMC, ComputedTorque, Controller
+from ..controllers.registry import build_controller, preset
 from ..errors import ConfigError
 from ..plants import TwoLinkArm, TwoLinkArmParams
 from ..sim import SimOptions
@@ -57,8 +57,6 @@ from ..trajectories import reference_from_dict
 
 SECTIONS = ("plant", "controller", "reference", "sim", "disturbance", "change", "run", "sweep")
 PLANT_KINDS = ("two_link", "pinocchio", "mujoco", "ur5", "panda", "panda_mujoco")
-CONTROLLER_KINDS = ("nsmc", "nsmc_recommended", "smc_model_free", "pd", "computed_torque",
-                    "smc")
 DISTURBANCE_KINDS = ("constant", "sine", "step")
 
 
@@ -202,81 +200,39 @@ def _plant(cfg: dict[str, Any], base: Path) -> Any:
     return MujocoPlant.from_xml(str(path))
 
 
-def _nominal(plant: Any, scale: float) -> Any:
-    """The controller's own model: a separate instance built from the plant's description."""
-    if isinstance(plant, TwoLinkArm):
-        return TwoLinkArm(plant.params).scaled(scale)
-    if hasattr(plant, "nominal_copy"):
-        return plant.nominal_copy(scale)
-    raise ConfigError("controller.kind", "model-based",
-                      f"a plant that can provide a nominal model (not {type(plant).__name__})")
-
-
 def _controller(cfg: dict[str, Any], plant: Any, Ts: float) -> Any:
+    """The controller of a config: a registered preset (``kind``) built for the plant,
+    with the config's other keys as hyperparameters."""
     cfg = dict(cfg)
     kind = cfg.pop("kind", "nsmc")
-    if kind not in CONTROLLER_KINDS:
-        raise ConfigError("controller.kind", kind, f"one of {CONTROLLER_KINDS}")
+    p = preset(kind)  # ConfigError listing the registered kinds
     m = int(plant.n_joints)
-    scale = _number(cfg, "nominal_scale", 1.0, "controller", "a factor > 0", lambda v: v > 0)
+    if "nominal_scale" in cfg and p.cls.needs_model:
+        cfg["nominal_scale"] = _number(cfg, "nominal_scale", 1.0, "controller", "a factor > 0",
+                                       lambda v: v > 0)
     if "n_joints" in cfg:  # the plant fixes it
         if cfg["n_joints"] != m or isinstance(cfg["n_joints"], bool):
             raise ConfigError("controller.n_joints", cfg["n_joints"],
                               f"{m} (the plant's joint count) or left out")
         del cfg["n_joints"]
-    classes: dict[str, type[Controller]] = {"pd": PD, "computed_torque": ComputedTorque,
-                                            "smc": SMC}
-    cls = classes.get(kind, NSMC)
-    signature = inspect.signature(cls).parameters
-    known = [k for k in signature if k not in ("nominal", "n_joints")]
-    _no_extra({k: v for k, v in cfg.items() if k not in known}, "controller",
-              ["kind"] + (["nominal_scale"] if cls.needs_model else []) + known)
+    signature = inspect.signature(p.cls.__init__).parameters
     for k, v in list(cfg.items()):
         # lists of numbers become arrays; a list given for a string or flag option is
         # left for the controller to refuse with its allowed values
-        if isinstance(v, list) and not isinstance(signature[k].default, str | bool):
+        if isinstance(v, list) and k in signature and not isinstance(
+                signature[k].default, str | bool):
             try:
                 cfg[k] = _real_array(v)
             except ValueError:
                 raise ConfigError(f"controller.{k}", v,
                                   "numbers: a list, or a list of equal-length rows") from None
     try:
-        if kind in ("nsmc", "nsmc_recommended", "smc_model_free"):
-            cfg.setdefault("Ts", Ts)
-            if m != 2:
-                base = NSMC.for_joints(m, U_max=np.asarray(plant.tau_max, float))
-                kw = {**base.get_params()}
-                if kind == "nsmc_recommended":
-                    kw.update({k: v for k, v in _recommended().items()
-                               if k not in ("U_max", "input_max")})
-                kw.update(cfg)
-                if kind == "smc_model_free":
-                    kw.update(use_nn1=False, learn_nn1=False, adapt_nn2=False)
-                c: Any = NSMC(**kw)
-            else:
-                c = {"nsmc": NSMC.paper, "nsmc_recommended": NSMC.recommended,
-                     "smc_model_free": NSMC.model_free}[kind](**cfg)
-        elif kind == "pd":
-            c = PD(n_joints=m, **cfg)
-        elif kind == "computed_torque":
-            c = ComputedTorque(nominal=_nominal(plant, scale), n_joints=m, **cfg)
-        else:
-            if m != 2 and "G" not in cfg:
-                eye = np.eye(m)
-                cfg["G"] = np.hstack([20.0 * eye, eye])
-                cfg.setdefault("K", np.diag(0.8 * np.asarray(plant.tau_max, float)))
-            c = SMC(nominal=_nominal(plant, scale), n_joints=m, **cfg)
+        c = build_controller(kind, plant, Ts, **cfg)
     except TypeError as exc:
         raise ConfigError("controller", sorted(cfg), f"hyperparameters of {kind} ({exc})") \
             from None
     c.reset(0)  # validates hyperparameters now, with field names
     return c
-
-
-def _recommended() -> dict[str, Any]:
-    from ..controllers.nsmc import RECOMMENDED_OVERRIDES
-
-    return dict(RECOMMENDED_OVERRIDES)
 
 
 class _Disturbance:

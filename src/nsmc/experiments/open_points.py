@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from .. import metrics
-from ..atomic import atomic_write_text
 from ..controllers import NSMC, SMC
 from ..controllers.nsmc import RECOMMENDED_OVERRIDES
 from ..errors import ConfigError
+from ..io import atomic_write_text
 from ..plants import TwoLinkArm
 from ..sim import SimOptions, simulate
 from ..trajectories import final_cycle, paper_reference

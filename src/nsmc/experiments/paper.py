@@ -43,9 +43,9 @@ import numpy as np
 
 from .. import __version__
 from ..controllers import NSMC, PD, SMC, ComputedTorque, Controller
-from ..controllers.base import _jsonable
-from ..controllers.nsmc import PAPER_G_INIT, PAPER_K_INIT
+from ..controllers.paper_values import PAPER_G_INIT, PAPER_K_INIT
 from ..errors import ConfigError
+from ..io import to_jsonable as _jsonable
 from ..plants import TwoLinkArm
 from ..sim import SimOptions, SimulationResult, simulate
 from ..trajectories import final_cycle, paper_reference

@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from .. import __version__, metrics, plots
-from ..controllers.base import _jsonable
 from ..errors import ConfigError
+from ..io import to_jsonable as _jsonable
 from ..report import atomic_write_text, json_safe, metrics_csv
 from ..sim import simulate
 from ..trajectories import final_cycle

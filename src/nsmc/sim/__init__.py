@@ -1,7 +1,8 @@
 """The sampled-data simulator."""
 
 from .options import SimOptions
-from .result import SimulationResult
+from .result import BatchResult, LoopState, SimulationResult
 from .simulator import simulate, simulate_batch
 
-__all__ = ["SimOptions", "SimulationResult", "simulate", "simulate_batch"]
+__all__ = ["BatchResult", "LoopState", "SimOptions", "SimulationResult", "simulate",
+           "simulate_batch"]

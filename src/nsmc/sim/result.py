@@ -14,9 +14,35 @@ from typing import Any
 
 import numpy as np
 
-from ..atomic import atomic_path
+from ..io import atomic_path
 
 ARRAY_FIELDS = ("t", "q", "dq", "q_d", "dq_d", "ddq_d", "u", "q_meas", "dq_meas")
+
+
+@dataclass(frozen=True)
+class LoopState:
+    """What the sampled-data loop remembers between samples (as Drake's Context holds
+    a discrete system's state), so a run continued from a result is exact.
+
+    Attributes
+    ----------
+    k : int
+        Samples run since the run began (the sensor model's first sample has no
+        previous position to difference; the noise stream is taken up at k).
+    u_prev : ndarray (m,)
+        The last command, applied at the next sample under a one-sample delay, N m.
+    q_meas_prev : ndarray (m,)
+        The last measured position, for velocity by backward difference, rad.
+    """
+
+    k: int
+    u_prev: np.ndarray
+    q_meas_prev: np.ndarray
+
+    @classmethod
+    def start(cls, m: int) -> LoopState:
+        """The memories at the start of a run."""
+        return cls(k=0, u_prev=np.zeros(m), q_meas_prev=np.zeros(m))
 
 
 @dataclass
@@ -47,6 +73,8 @@ class SimulationResult:
         What happened, empty on success.
     params : dict
         The scenario's parameters (JSON-serialisable).
+    loop_state : LoopState
+        The loop's memories after the last sample (for ``simulate(continue_from=...)``).
     """
 
     t: np.ndarray
@@ -63,6 +91,7 @@ class SimulationResult:
     success: bool = True
     message: str = ""
     params: dict[str, Any] = field(default_factory=dict)
+    loop_state: LoopState = field(default_factory=lambda: LoopState.start(0))
 
     @property
     def n_joints(self) -> int:
@@ -100,6 +129,9 @@ class SimulationResult:
         arrays = {f: getattr(self, f) for f in ARRAY_FIELDS}
         arrays.update({f"diag__{k}": v for k, v in self.diagnostics.items()})
         arrays["x_final"] = self.x_final
+        arrays["loop__k"] = np.array(self.loop_state.k, dtype=np.int64)
+        arrays["loop__u_prev"] = self.loop_state.u_prev
+        arrays["loop__q_meas_prev"] = self.loop_state.q_meas_prev
         with atomic_path(path, suffix=".npz") as tmp:
             np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)
         return path
@@ -111,5 +143,83 @@ class SimulationResult:
             arrays = {f: z[f] for f in ARRAY_FIELDS}
             diag = {k: z[f"diag__{k}"] for k in meta["diagnostics"]}
             x_final = z["x_final"]
+            m = arrays["q"].shape[1] if arrays["q"].ndim == 2 else 0
+            loop = (LoopState(int(z["loop__k"]), z["loop__u_prev"], z["loop__q_meas_prev"])
+                    if "loop__k" in z.files else LoopState.start(m))
         return cls(**arrays, diagnostics=diag, x_final=x_final, success=meta["success"],
-                   message=meta["message"], params=meta["params"])
+                   message=meta["message"], params=meta["params"], loop_state=loop)
+
+    @property
+    def capabilities(self) -> dict[str, bool]:
+        """What the controller that ran has (``params['controller']['capabilities']``):
+        ``sliding_variable``, ``equivalent_control``, ``needs_model``, ``learns``."""
+        return dict(self.params.get("controller", {}).get("capabilities", {}))
+
+    @property
+    def joint_names(self) -> list[str]:
+        """The plant's joint names as recorded (joint1..jointm if none)."""
+        names = self.params.get("joint_names")
+        m = self.n_joints
+        return list(names) if names and len(names) == m else [f"joint{i + 1}"
+                                                                for i in range(m)]
+
+
+@dataclass
+class BatchResult:
+    """B runs of :func:`~nsmc.sim.simulate_batch`: stacked arrays with a leading batch
+    axis, and ``batch[b]``, run b as a :class:`SimulationResult`.
+
+    The time grid and reference (``t``, ``q_d``, ``dq_d``, ``ddq_d``) are shared by the
+    runs. With ``record=False`` only the last sample is kept (row 0) and the statistics
+    ``sse`` (B, m) and ``count`` (B,) carry the error over the requested window. String
+    keys (``batch["q"]``) read the stacked fields, as a mapping.
+    """
+
+    t: np.ndarray
+    q_d: np.ndarray
+    dq_d: np.ndarray
+    ddq_d: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    q_meas: np.ndarray
+    dq_meas: np.ndarray
+    diagnostics: dict[str, np.ndarray]
+    sse: np.ndarray
+    count: np.ndarray
+    status: np.ndarray
+    n_run: np.ndarray
+    x_final: np.ndarray
+    success: np.ndarray
+    message: list[str]
+    loop_memory: np.ndarray
+    record: bool
+    params: list[dict[str, Any]]
+
+    def __len__(self) -> int:
+        return int(self.x_final.shape[0])
+
+    def __getitem__(self, key: int | str) -> Any:
+        if isinstance(key, str):
+            if key == "diag":  # the flat diagnostics, as the loop writes them
+                raise KeyError("use .diagnostics (named blocks)")
+            return getattr(self, key)
+        b = range(len(self))[key]
+        if not self.record:
+            raise ValueError("a batch run with record=False keeps no trajectories")
+        n = int(self.n_run[b])
+        m = self.q.shape[-1]
+        sl = slice(0, n)
+        return SimulationResult(
+            t=self.t[sl], q=self.q[b, sl], dq=self.dq[b, sl], q_d=self.q_d[sl],
+            dq_d=self.dq_d[sl], ddq_d=self.ddq_d[sl], u=self.u[b, sl],
+            q_meas=self.q_meas[b, sl], dq_meas=self.dq_meas[b, sl],
+            diagnostics={k: v[b, sl] for k, v in self.diagnostics.items()},
+            x_final=self.x_final[b].copy(), success=bool(self.success[b]),
+            message=self.message[b], params=self.params[b],
+            loop_state=LoopState(k=n, u_prev=self.loop_memory[b, :m].copy(),
+                                 q_meas_prev=self.loop_memory[b, m:].copy()))
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return (self[b] for b in range(len(self)))

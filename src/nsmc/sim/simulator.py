@@ -26,11 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers._kernels import n_diag
-from ..controllers.base import Controller, _jsonable, split_diagnostics
+from ..controllers.base import Controller, n_diag, split_diagnostics
+from ..controllers.registry import spec_of
 from ..errors import ConfigError
+from ..io import to_jsonable
+from ..plants.base import Plant
 from ..plants.two_link import N_ARM_PARAMS, TwoLinkArm
-from ._loop import (
+from ..trajectories import Reference
+from .loop import (
     STATUS_BAD_TORQUE,
     STATUS_BOUND,
     STATUS_NONFINITE,
@@ -38,12 +41,13 @@ from ._loop import (
     actuate,
     arm_closed_loop,
     arm_closed_loop_batch,
+    loop_ref,
     record_sample,
     sense,
     state_status,
 )
 from .options import SimOptions
-from .result import SimulationResult
+from .result import BatchResult, LoopState, SimulationResult
 
 ENGINES = ("auto", "compiled", "python")
 
@@ -62,14 +66,16 @@ def _status_message(status: int, t: float, opts: SimOptions) -> str:
 
 
 def _uses_builtin_step(controller: Controller) -> bool:
-    """True if the controller's step is the compiled kernel (not overridden in Python)."""
+    """True if the controller's step is its registered compiled kernel (not overridden
+    in Python)."""
     cls = type(controller)
-    return (controller.kind >= 0 and cls.step is Controller.step
+    return (spec_of(cls) is not None and cls.step is Controller.step
             and cls.nominal_terms is Controller.nominal_terms)
 
 
 def _check_sample_time(controller: Controller, opts: SimOptions) -> None:
-    """A controller that integrates or scales by its own Ts must run at the loop's Ts."""
+    """A controller that integrates or scales by its own Ts must run at the loop's Ts
+    (read from its live hyperparameters: what will run)."""
     Ts = controller.get_params().get("Ts")
     if Ts is not None and abs(float(Ts) - opts.Ts) > 1e-12 * opts.Ts:
         raise ConfigError(f"{controller.name}.Ts", Ts,
@@ -79,7 +85,7 @@ def _check_sample_time(controller: Controller, opts: SimOptions) -> None:
 def _compiled_applies(plant: Any, controller: Controller, opts: SimOptions) -> bool:
     if type(plant) is not TwoLinkArm or not _uses_builtin_step(controller):
         return False
-    if controller.needs_model and type(controller._hyper.get("nominal")) is not TwoLinkArm:
+    if controller.needs_model and type(getattr(controller, "nominal", None)) is not TwoLinkArm:
         return False
     return opts.change_plant is None or type(opts.change_plant) is TwoLinkArm
 
@@ -115,10 +121,14 @@ def _disturbance_array(opts: SimOptions, t: np.ndarray, m: int) -> np.ndarray:
     return d.reshape(N, opts.substeps, m)
 
 
-def _noise_array(opts: SimOptions, N: int, m: int) -> np.ndarray:
+def _noise_array(opts: SimOptions, N: int, m: int, skip: int = 0) -> np.ndarray:
+    """Sensor noise of samples skip .. skip + N - 1 of the stream seeded by
+    ``noise_seed`` (a continued run takes up the stream where its first part stopped)."""
     if opts.noise_q == 0.0 and opts.noise_dq == 0.0:
         return np.zeros((1, 2 * m))
     rng = np.random.default_rng(opts.noise_seed)
+    if skip > 0:
+        rng.standard_normal((skip, 2 * m))
     z = rng.standard_normal((N, 2 * m))
     z[:, :m] *= opts.noise_q
     z[:, m:] *= opts.noise_dq
@@ -142,9 +152,9 @@ def _initial_state(reference: Any, t0: float, q0: Any, dq0: Any, initial_error: 
 
 
 def simulate(
-    plant: Any,
+    plant: Plant,
     controller: Controller,
-    reference: Any,
+    reference: Reference,
     duration: float,
     *,
     options: SimOptions | None = None,
@@ -154,6 +164,7 @@ def simulate(
     t0: float = 0.0,
     seed: int | None = 0,
     reset: bool = True,
+    continue_from: SimulationResult | None = None,
     engine: str = "auto",
     progress: bool = False,
 ) -> SimulationResult:
@@ -165,10 +176,7 @@ def simulate(
         The simulated manipulator.
     controller : Controller
         Reset with ``seed`` first unless ``reset=False`` (continue a trained one). Its
-        ``Ts``, if it has one, must equal ``options.Ts``. A run continued with
-        ``reset=False`` restarts the loop's own memories (the delayed command and the
-        previous measured position): with ``delay`` or ``velocity_from_position`` its
-        first sample differs from an uninterrupted run's.
+        ``Ts``, if it has one, must equal ``options.Ts``.
     reference : Reference
         Evaluated once on the sample grid.
     duration : float
@@ -181,6 +189,13 @@ def simulate(
         Initial position error e(t0) = q_d(t0) - q(t0), rad, subtracted from q0.
     t0 : float
         Time of the first sample, s.
+    continue_from : SimulationResult, optional
+        Continue that run exactly: its final state, next sample time and the loop's
+        memories (sample index, delayed command, previous measured position; see
+        :class:`~nsmc.sim.result.LoopState`), with ``controller`` carrying on from its
+        current learned state (not reset). The continued run is bit-identical to the
+        uninterrupted one, sensor noise included. Excludes q0, dq0, t0,
+        initial_error and reset.
     engine : {"auto", "compiled", "python"}
         See module docstring.
     progress : bool
@@ -196,6 +211,19 @@ def simulate(
     if int(reference.n_joints) != m:
         raise ConfigError("reference", reference.to_dict(), f"a {m}-joint reference")
     _check_sample_time(controller, opts)
+    memory = LoopState.start(m)
+    if continue_from is not None:
+        memory = continue_from.loop_state
+        if controller.state_ is None:
+            raise ConfigError("continue_from", "a result",
+                              "a controller that has run (its learned state continues)")
+        if memory.u_prev.shape != (m,) or continue_from.t.size == 0:
+            raise ConfigError("continue_from", f"a result with {continue_from.t.size} "
+                              f"samples of {memory.u_prev.size} joints",
+                              f"a non-empty result of this {m}-joint plant")
+        t0 = float(continue_from.t[-1]) + opts.Ts
+        x_end = np.asarray(continue_from.x_final, float)
+        q0, dq0, initial_error, reset = x_end[:m], x_end[m:], None, False
     N = _grid(duration, opts.Ts)
     t = _sample_times(t0, N, opts.Ts)
     qd, dqd, ddqd = (np.ascontiguousarray(a) for a in reference.evaluate(t))
@@ -206,12 +234,12 @@ def simulate(
     if opts.change_time is not None:
         k_change = int(np.searchsorted(t, opts.change_time - 1e-12))
     dist = _disturbance_array(opts, t, m)
-    noise = _noise_array(opts, N, m)
+    noise = _noise_array(opts, N, m, skip=memory.k)
 
     use_compiled = _compiled_applies(plant, controller, opts)
     if engine == "compiled" and not use_compiled:
         raise ConfigError("engine", engine, "'compiled' needs the two-link arm plant "
-                          "(and nominal model) with a built-in controller")
+                          "(and nominal model) with a registered controller")
     if engine == "python":
         use_compiled = False
 
@@ -219,20 +247,25 @@ def simulate(
     out = {k: np.zeros((N, m)) for k in ("q", "dq", "u", "u_cmd", "q_meas", "dq_meas")}
     out_diag = np.zeros((N, nd))
     x = np.concatenate([q_init, dq_init])
+    mem = np.concatenate([memory.u_prev, memory.q_meas_prev])
+    k0 = memory.k
     if use_compiled:
-        pp = plant.p
-        pp2 = opts.change_plant.p if opts.change_plant is not None else plant.p
-        pn = controller._hyper["nominal"].p if controller.needs_model else np.zeros(N_ARM_PARAMS)
+        spec = spec_of(type(controller))
+        assert spec is not None
+        change = opts.change_plant if opts.change_plant is not None else plant
+        nominal = getattr(controller, "nominal", None)
+        pn = nominal.p if controller.needs_model else np.zeros(N_ARM_PARAMS)
         status, n_run = arm_closed_loop(
-            pp, pp2, k_change, controller.kind, controller.params_, controller.state_, pn,
-            controller.needs_model, t, qd, dqd, ddqd, dist, opts.disturbance is not None,
-            noise, noise.shape[0] > 1, opts.Ts, opts.substeps, opts.delay, opts.quant_step,
-            opts.velocity_from_position, opts.saturate, opts.max_position, opts.max_velocity,
-            x, True, N, out["q"], out["dq"], out["u"], out["u_cmd"], out["q_meas"],
-            out["dq_meas"], out_diag, np.zeros(m + 1))
+            plant.p, change.p, np.asarray(plant.tau_max, float),
+            np.asarray(change.tau_max, float), k_change, loop_ref(spec), controller.params_,
+            controller.state_, pn, controller.needs_model, t, qd, dqd, ddqd, dist,
+            opts.disturbance is not None, noise, noise.shape[0] > 1, opts.Ts, opts.substeps,
+            opts.delay, opts.quant_step, opts.velocity_from_position, opts.saturate,
+            opts.max_position, opts.max_velocity, x, k0, mem, True, N, out["q"], out["dq"],
+            out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag, np.zeros(m + 1))
     else:
         status, n_run = _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts,
-                                     k_change, x, out, out_diag, progress)
+                                     k_change, x, k0, mem, out, out_diag, progress)
     sl = slice(0, n_run)
     diag = {k: v[sl].copy() for k, v in split_diagnostics(out_diag, m).items()}
     diag["u_cmd"] = out["u_cmd"][sl]
@@ -241,17 +274,30 @@ def simulate(
     params = {
         "Ts": opts.Ts, "duration": duration, "t0": t0, "seed": seed,
         "engine": "compiled" if use_compiled else "python",
-        "plant": _describe(plant), "controller": {"name": controller.name,
-                                                  "class": type(controller).__name__,
-                                                  "params": _jsonable(controller.get_params())},
-        "reference": _jsonable(reference.to_dict()), "options": opts.to_dict(),
+        "plant": _describe(plant),
+        "joint_names": list(joint_names(plant)),
+        "controller": {"name": controller.name, "kind": controller.kind,
+                       "class": type(controller).__name__,
+                       "capabilities": controller.capabilities.to_dict(),
+                       "params": to_jsonable(controller.get_params())},
+        "reference": to_jsonable(reference.to_dict()), "options": opts.to_dict(),
         "q0": q_init.tolist(), "dq0": dq_init.tolist(),
     }
     return SimulationResult(
         t=t[sl], q=out["q"][sl], dq=out["dq"][sl], q_d=qd[sl], dq_d=dqd[sl], ddq_d=ddqd[sl],
         u=out["u"][sl], q_meas=out["q_meas"][sl], dq_meas=out["dq_meas"][sl],
         diagnostics=diag, x_final=x.copy(), success=status == STATUS_OK,
-        message=_status_message(status, t_end, opts), params=params)
+        message=_status_message(status, t_end, opts), params=params,
+        loop_state=LoopState(k=k0 + n_run, u_prev=mem[:m].copy(), q_meas_prev=mem[m:].copy()))
+
+
+def joint_names(plant: Any) -> tuple[str, ...]:
+    """The plant's joint names, or joint1..jointm if it has none."""
+    names = getattr(plant, "joint_names", None)
+    m = int(plant.n_joints)
+    if names is not None and len(names) == m:
+        return tuple(str(n) for n in names)
+    return tuple(f"joint{i + 1}" for i in range(m))
 
 
 def _describe(plant: Any) -> dict[str, Any]:
@@ -262,17 +308,18 @@ def _describe(plant: Any) -> dict[str, Any]:
     return {"class": type(plant).__name__, "n_joints": int(plant.n_joints)}
 
 
-def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_change, x, out,
-                 out_diag, progress):
-    """The same sequence as the compiled loop, for any plant and controller."""
+def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_change, x, k0, mem,
+                 out, out_diag, progress):
+    """The same sequence as the compiled loop, for any plant and controller (k0 and
+    mem = [delayed command, previous measured position] as there)."""
     m = int(plant.n_joints)
     N = t.size
     applied = np.zeros(m)
     tau_sub = np.zeros(m)
-    u_prev = np.zeros(m)
+    u_prev = mem[:m].copy()
     qm = np.zeros(m)
     dqm = np.zeros(m)
-    qm_prev = np.zeros(m)
+    qm_prev = mem[m:].copy()
     use_noise = noise.shape[0] > 1
     use_dist = opts.disturbance is not None
     h_sub = opts.Ts / opts.substeps
@@ -283,7 +330,7 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
     out_q, out_dq, out_u = out["q"], out["dq"], out["u"]
     out_ucmd, out_qm, out_dqm = out["u_cmd"], out["q_meas"], out["dq_meas"]
     step = controller.step
-    diag = controller._diag
+    diag = controller.diagnostics_buffer
     current = plant
     tau_max = np.asarray(current.tau_max, float)
     advance = current.advance
@@ -298,7 +345,7 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
             current = opts.change_plant
             tau_max = np.asarray(current.tau_max, float)
             advance = current.advance
-        sense(k, x, m, quant, vel_from_pos, Ts, noise[k if use_noise else 0], use_noise,
+        sense(k0 + k, x, m, quant, vel_from_pos, Ts, noise[k if use_noise else 0], use_noise,
               qm_prev, qm, dqm)
         tau_cmd = step(float(t[k]), qm, dqm, qd[k], dqd[k], ddqd[k])
         actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied)
@@ -321,73 +368,102 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
         status = state_status(x, max_q, max_dq)
         if status != STATUS_OK:
             break
+    mem[:m] = u_prev
+    mem[m:] = qm_prev
     return status, n_run
 
 
+def _broadcast(name: str, value: Any, B: int | None) -> list[Any]:
+    """``value`` as a list of B items: a single item is repeated (as mujoco.rollout
+    broadcasts a singleton), a sequence must have B items."""
+    items = list(value) if isinstance(value, Sequence) and not isinstance(value, str) \
+        else [value]
+    if B is not None and len(items) == 1 and B > 1:
+        items = items * B
+    if B is not None and len(items) != B:
+        raise ConfigError(name, f"{len(items)} items", f"1 or {B} (the batch size)")
+    return items
+
+
 def simulate_batch(
-    plants: Sequence[TwoLinkArm],
-    controllers: Sequence[Controller],
-    reference: Any,
+    plants: TwoLinkArm | Sequence[TwoLinkArm],
+    controllers: Controller | Sequence[Controller],
+    reference: Reference,
     duration: float,
     *,
     options: SimOptions | None = None,
     initial_errors: Any = None,
     seeds: Sequence[int] | None = None,
-    change_plants: Sequence[TwoLinkArm] | None = None,
+    change_plants: TwoLinkArm | Sequence[TwoLinkArm] | None = None,
     record: bool = True,
     stat_from: float | None = None,
-) -> dict[str, np.ndarray]:
+) -> BatchResult:
     """Run B two-link-arm scenarios as one compiled call over a leading batch axis.
 
     All runs share the reference, duration and sensor/timing options; plants,
-    controllers (same kind, same sizes), seeds, initial errors and post-change plants
-    vary per run. Run b's seed also seeds its sensor noise (so it equals
-    :func:`simulate` with ``noise_seed = seeds[b]``). Runs are spread over the machine's
-    cores (numba ``prange``). Each run equals :func:`simulate` of the same scenario bit
-    for bit (tested).
+    controllers (one class, same sizes), seeds, initial errors and post-change plants
+    vary per run. A single plant, controller or post-change plant is broadcast over the
+    batch (a single controller is cloned per run, each with its own learned state);
+    B is the length of the longest of plants, controllers and seeds. Run b's seed also
+    seeds its sensor noise (so it equals :func:`simulate` with ``noise_seed =
+    seeds[b]``). Runs are spread over the machine's cores (numba ``prange``). Each run
+    equals :func:`simulate` of the same scenario bit for bit (tested).
 
-    Returns a dict of arrays with a leading axis B: ``q``, ``dq``, ``u``, ``u_cmd``,
-    ``q_meas``, ``dq_meas``, ``diag`` (if ``record``), ``sse`` (sum of squared position
-    errors per joint over t >= ``stat_from``), ``count``, ``status``, ``n_run``.
+    Returns
+    -------
+    BatchResult
+        ``batch[b]`` is run b as a :class:`SimulationResult` (with ``record``); the
+        stacked arrays (leading axis B) are attributes: ``q``, ``dq``, ``u``, ``u_cmd``,
+        ``q_meas``, ``dq_meas``, ``diagnostics``, ``sse`` (sum of squared position
+        errors per joint over t >= ``stat_from``), ``count``, ``status``, ``n_run``,
+        ``x_final``, ``success``, ``message``.
     """
     opts = options if options is not None else SimOptions()
-    B = len(plants)
-    if len(controllers) != B:
-        raise ConfigError("controllers", len(controllers), f"{B} controllers (one per plant)")
-    kinds = {c.kind for c in controllers}
-    if len(kinds) != 1 or any(type(p) is not TwoLinkArm for p in plants):
-        raise ConfigError("batch", kinds, "one controller kind on two-link arm plants")
-    for c in controllers:
+    sizes = [len(v) for v in (plants, controllers, seeds)
+             if isinstance(v, Sequence) and not isinstance(v, str)]
+    B = max(sizes) if sizes else 1
+    plant_list = _broadcast("plants", plants, B)
+    if isinstance(controllers, Controller):
+        ctrl_list = [controllers] + [controllers.clone() for _ in range(B - 1)]
+    else:
+        ctrl_list = _broadcast("controllers", controllers, B)
+    classes = {type(c) for c in ctrl_list}
+    if len(classes) != 1 or any(type(p) is not TwoLinkArm for p in plant_list):
+        raise ConfigError("batch", sorted(c.__name__ for c in classes),
+                          "one controller class on two-link arm plants")
+    for c in ctrl_list:
         _check_sample_time(c, opts)
         if not _uses_builtin_step(c):
             raise ConfigError("batch", type(c).__name__,
-                              "built-in controllers (a Python step cannot run in the batch)")
-        if c.needs_model and type(c._hyper.get("nominal")) is not TwoLinkArm:
-            raise ConfigError(f"{c.name}.nominal", c._hyper.get("nominal"),
+                              "registered controllers (a Python step cannot run in the batch)")
+        if c.needs_model and type(getattr(c, "nominal", None)) is not TwoLinkArm:
+            raise ConfigError(f"{c.name}.nominal", getattr(c, "nominal", None),
                               "a TwoLinkArm nominal model in a batch")
     m = 2
     N = _grid(duration, opts.Ts)
     t = np.arange(N) * opts.Ts
     qd, dqd, ddqd = (np.ascontiguousarray(a) for a in reference.evaluate(t))
-    seeds = list(range(B)) if seeds is None else list(seeds)
+    seed_list = list(range(B)) if seeds is None else _broadcast("seeds", seeds, B)
     params, states = [], []
-    for c, s in zip(controllers, seeds, strict=True):
-        c.reset(s)
+    for c, sd in zip(ctrl_list, seed_list, strict=True):
+        c.reset(sd)
         assert c.params_ is not None and c.state_ is not None
         params.append(c.params_)
         states.append(c.state_)
     cp = np.stack(params)
     cs = np.stack(states)
-    needs_model = controllers[0].needs_model
-    pn = np.stack([c._hyper["nominal"].p if needs_model else np.zeros(N_ARM_PARAMS)
-                   for c in controllers])
-    pp = np.stack([p.p for p in plants])
+    needs_model = ctrl_list[0].needs_model
+    pn = np.stack([c.nominal.p if needs_model else np.zeros(N_ARM_PARAMS) for c in ctrl_list])
+    pp = np.stack([p.p for p in plant_list])
+    tau1 = np.stack([np.asarray(p.tau_max, float) for p in plant_list])
     if change_plants is not None:
-        pp2 = np.stack([p.p for p in change_plants])
+        after = _broadcast("change_plants", change_plants, B)
     elif opts.change_plant is not None:  # the same post-change plant for every run
-        pp2 = np.stack([opts.change_plant.p] * B)
+        after = [opts.change_plant] * B
     else:
-        pp2 = pp.copy()
+        after = plant_list
+    pp2 = np.stack([p.p for p in after])
+    tau2 = np.stack([np.asarray(p.tau_max, float) for p in after])
     k_change = N + 1
     if opts.change_time is not None:
         k_change = int(np.searchsorted(t, opts.change_time - 1e-12))
@@ -399,28 +475,50 @@ def simulate_batch(
     dist = np.ascontiguousarray(np.broadcast_to(d_one, (B,) + d_one.shape))
     if opts.noise_q or opts.noise_dq:
         noise = np.stack([_noise_array(SimOptions(noise_q=opts.noise_q, noise_dq=opts.noise_dq,
-                                                  noise_seed=s), N, m) for s in seeds])
+                                                  noise_seed=sd), N, m) for sd in seed_list])
     else:
         noise = np.zeros((B, 1, 2 * m))
     R = N if record else 1
     nd = n_diag(m)
     out: dict[str, np.ndarray] = {
         k: np.zeros((B, R, m)) for k in ("q", "dq", "u", "u_cmd", "q_meas", "dq_meas")}
-    out["diag"] = np.zeros((B, R, nd))
+    out_diag = np.zeros((B, R, nd))
     stat = np.zeros((B, m + 1))
     status = np.zeros(B, dtype=np.int64)
     n_run = np.zeros(B, dtype=np.int64)
+    mem = np.zeros((B, 2 * m))
     k_stat = 0 if stat_from is None else int(np.searchsorted(t, stat_from - 1e-12))
+    spec = spec_of(type(ctrl_list[0]))
+    assert spec is not None
     arm_closed_loop_batch(
-        pp, pp2, k_change, controllers[0].kind, cp, cs, pn, needs_model, t, qd, dqd, ddqd,
-        dist, opts.disturbance is not None, noise, noise.shape[1] > 1, opts.Ts, opts.substeps,
-        opts.delay, opts.quant_step, opts.velocity_from_position, opts.saturate,
-        opts.max_position, opts.max_velocity, x, record, k_stat, out["q"], out["dq"],
-        out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out["diag"], stat, status,
-        n_run)
-    for c, s_b in zip(controllers, cs, strict=True):
+        pp, pp2, tau1, tau2, k_change, loop_ref(spec), cp, cs, pn, needs_model, t, qd, dqd,
+        ddqd, dist, opts.disturbance is not None, noise, noise.shape[1] > 1, opts.Ts,
+        opts.substeps, opts.delay, opts.quant_step, opts.velocity_from_position,
+        opts.saturate, opts.max_position, opts.max_velocity, x, 0, mem, record, k_stat,
+        out["q"], out["dq"], out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag,
+        stat, status, n_run)
+    for c, s_b in zip(ctrl_list, cs, strict=True):
         assert c.state_ is not None
         c.state_[...] = s_b
-    out.update(sse=stat[:, :m], count=stat[:, m], status=status, n_run=n_run, x_final=x,
-               t=t, q_d=qd)
-    return out
+    messages = []
+    for b in range(B):
+        nr = int(n_run[b])
+        t_end = (t[nr - 1] + (0.0 if status[b] == STATUS_BAD_TORQUE else opts.Ts)) if nr else 0.0
+        messages.append(_status_message(int(status[b]), t_end, opts))
+    diagnostics = split_diagnostics(out_diag, m)
+    diagnostics["u_cmd"] = out["u_cmd"]
+    return BatchResult(
+        t=t if record else t[-1:], q_d=qd if record else qd[-1:], dq_d=dqd if record
+        else dqd[-1:], ddq_d=ddqd if record else ddqd[-1:], q=out["q"], dq=out["dq"],
+        u=out["u"], u_cmd=out["u_cmd"], q_meas=out["q_meas"], dq_meas=out["dq_meas"],
+        diagnostics=diagnostics, sse=stat[:, :m], count=stat[:, m], status=status,
+        n_run=n_run, x_final=x, success=status == STATUS_OK, message=messages,
+        loop_memory=mem, record=record,
+        params=[{"Ts": opts.Ts, "duration": duration, "t0": 0.0, "seed": sd,
+                 "engine": "compiled", "plant": _describe(p), "joint_names":
+                 list(joint_names(p)),
+                 "controller": {"name": c.name, "kind": c.kind, "class": type(c).__name__,
+                                "capabilities": c.capabilities.to_dict(),
+                                "params": to_jsonable(c.get_params())},
+                 "reference": to_jsonable(reference.to_dict()), "options": opts.to_dict()}
+                for p, c, sd in zip(plant_list, ctrl_list, seed_list, strict=True)])

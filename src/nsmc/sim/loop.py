@@ -4,12 +4,16 @@ The Python loop in :mod:`nsmc.sim.simulator` runs the same sequence for any plan
 sensor and actuator helpers here are shared by both, so the two agree bit for bit on
 the analytic arm (tested).
 
-numba's on-disk cache keys each function on its own source file only, while the loop
-compiles the plant and controller kernels into itself. So that a cached loop can never
-run stale kernels (after an edit, or after upgrading nsmc over an old cache), this file
-records the SHA-256 of the two kernel files it compiles in, ``KERNEL_SOURCES_SHA256``;
-a test fails whenever they change until it is updated, and updating it changes this
-file, which invalidates the loop's cache entries.
+The loop runs any registered controller: it takes the controller's compiled step as a
+:class:`~nsmc.compiled.KernelRef` (:func:`loop_ref`), whose numba type names the step
+and a digest of every source file compiled into the loop with it (the controller's
+kernels and the arm's). Each controller is a cached specialisation of this one loop,
+and an edit of any of those files changes the key, so a cached loop can never run
+stale kernels (numba's own cache checks only this file).
+
+The loop's memories between samples (the sample index, the delayed command, the
+previous measured position) are inputs and outputs, so a run continued from a result
+is bit-identical to the uninterrupted run.
 """
 
 from __future__ import annotations
@@ -17,13 +21,24 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
-from ..controllers._kernels import controller_step
-from ..plants.two_link import _P_TAU_MAX, arm_bias, arm_mass_matrix, arm_rk4_step
+from ..compiled import KernelRef, call_kernel, kernel, source_files
+from ..plants.two_link import arm_bias, arm_mass_matrix, arm_rk4_step
 
-# sha256(controllers/_kernels.py + plants/two_link.py): see the module docstring
-KERNEL_SOURCES_SHA256 = "cbe52d0d64783b317231462354cf0c6ef9dc228a87f5d394309dc3a6c7a003f9"
+# the arm's kernels compiled into the loop beside the controller's
+ARM_KERNEL_SOURCES = tuple(source_files(arm_rk4_step, arm_mass_matrix, arm_bias))
+_REFS: dict[str, KernelRef] = {}
+
+
+def loop_ref(spec) -> KernelRef:  # type: ignore[no-untyped-def]
+    """The reference by which the compiled loop runs ``spec``'s step (a registered
+    :class:`~nsmc.controllers.registry.ControllerSpec`)."""
+    ref = _REFS.get(spec.kind)
+    if ref is None or ref.fn is not spec.kernel:
+        ref = _REFS[spec.kind] = KernelRef(spec.kind, spec.kernel, files=ARM_KERNEL_SOURCES)
+    return ref
+
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -31,7 +46,7 @@ STATUS_BOUND = 2
 STATUS_BAD_TORQUE = 3
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def sense(k, x, m, quant, vel_from_pos, Ts, noise_row, use_noise, qm_prev, qm, dqm):
     """Measured q, q' at sample k from the true state x = [q, q'] (in place).
 
@@ -54,7 +69,7 @@ def sense(k, x, m, quant, vel_from_pos, Ts, noise_row, use_noise, qm_prev, qm, d
         qm_prev[i] = qm[i]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied):
     """Applied torque from the command: optional one-sample delay, then saturation."""
     m = tau_cmd.shape[0]
@@ -67,7 +82,7 @@ def actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied):
         u_prev[i] = tau_cmd[i]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def state_status(x, max_q, max_dq):
     m = x.shape[0] // 2
     for i in range(2 * m):
@@ -79,7 +94,7 @@ def state_status(x, max_q, max_dq):
     return STATUS_OK
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def record_sample(k, x, applied, tau_cmd, qm, dqm, diag, out_q, out_dq, out_u, out_ucmd,
                   out_qm, out_dqm, out_diag):
     """Store sample k of the Python loop in one call; True if tau_cmd is not finite."""
@@ -99,18 +114,23 @@ def record_sample(k, x, applied, tau_cmd, qm, dqm, diag, out_q, out_dq, out_u, o
     return bad
 
 
-@njit(cache=True, error_model="numpy")
-def arm_closed_loop(pp, pp2, k_change, kind, cp, cs, pn, needs_model, ts, qd, dqd, ddqd,
-                    dist, use_dist, noise, use_noise, Ts, substeps, delay, quant,
-                    vel_from_pos, saturate, max_q, max_dq, x, record, k_stat,
-                    out_q, out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag, out_stat):
-    """Run N = qd.shape[0] samples of the arm under controller (kind, cp, cs).
+@kernel
+def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, needs_model, ts,
+                    qd, dqd, ddqd, dist, use_dist, noise, use_noise, Ts, substeps, delay,
+                    quant, vel_from_pos, saturate, max_q, max_dq, x, k0, mem, record,
+                    k_stat, out_q, out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag,
+                    out_stat):
+    """Run N = qd.shape[0] samples of the arm under the controller step ``ref`` with
+    compiled hyperparameters cp and learned state cs.
 
     ts (N,) are the sample times (the same array the Python loop uses). x (4,) is the
-    initial state and is advanced in place. With record = 1 sample k is written to row k
-    of the out_* arrays; with record = 0 only row 0 is used (the last sample) and
-    out_stat accumulates sum_k>=k_stat (q_d - q)^2 per joint followed by the sample
-    count. Returns (status, number of samples run).
+    initial state and is advanced in place; pp, tau_max1 (pp2, tau_max2 from sample
+    k_change on) the plant's parameters and torque limits. k0 is the index of the
+    first sample since the run began and mem (4,) = [delayed command, previous measured
+    position] the loop's memories, updated in place (for exact continuation). With
+    record = 1 sample k is written to row k of the out_* arrays; with record = 0 only
+    row 0 is used (the last sample) and out_stat accumulates sum_k>=k_stat (q_d - q)^2
+    per joint followed by the sample count. Returns (status, number of samples run).
     """
     m = 2
     N = qd.shape[0]
@@ -121,24 +141,27 @@ def arm_closed_loop(pp, pp2, k_change, kind, cp, cs, pn, needs_model, ts, qd, dq
     qm = np.zeros(m)
     dqm = np.zeros(m)
     qm_prev = np.zeros(m)
+    for i in range(m):
+        u_prev[i] = mem[i]
+        qm_prev[i] = mem[m + i]
     M = np.zeros((m, m))
     h = np.zeros(m)
     diag = np.zeros(out_diag.shape[-1])
     h_sub = Ts / substeps
     p = pp
-    tau_max = pp[_P_TAU_MAX:_P_TAU_MAX + 2]
+    tau_max = tau_max1
     status = STATUS_OK
     k_run = 0
     for k in range(N):
         if k == k_change:
             p = pp2
-            tau_max = pp2[_P_TAU_MAX:_P_TAU_MAX + 2]
-        sense(k, x, m, quant, vel_from_pos, Ts, noise[k if use_noise else 0], use_noise,
+            tau_max = tau_max2
+        sense(k0 + k, x, m, quant, vel_from_pos, Ts, noise[k if use_noise else 0], use_noise,
               qm_prev, qm, dqm)
         if needs_model:
             arm_mass_matrix(pn, qm, M)
             arm_bias(pn, qm, dqm, h)
-        controller_step(kind, cp, cs, ts[k], qm, dqm, qd[k], dqd[k], ddqd[k], M, h, tau_cmd, diag)
+        call_kernel(ref, cp, cs, ts[k], qm, dqm, qd[k], dqd[k], ddqd[k], M, h, tau_cmd, diag)
         actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied)
         bad = record_sample(k if record else 0, x, applied, tau_cmd, qm, dqm, diag, out_q,
                             out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag)
@@ -162,27 +185,31 @@ def arm_closed_loop(pp, pp2, k_change, kind, cp, cs, pn, needs_model, ts, qd, dq
         status = state_status(x, max_q, max_dq)
         if status != STATUS_OK:
             break
+    for i in range(m):
+        mem[i] = u_prev[i]
+        mem[m + i] = qm_prev[i]
     return status, k_run
 
 
-@njit(cache=True, parallel=True)
-def arm_closed_loop_batch(pp, pp2, k_change, kind, cp, cs, pn, needs_model, ts, qd, dqd,
-                          ddqd, dist, use_dist, noise, use_noise, Ts, substeps, delay, quant,
-                          vel_from_pos, saturate, max_q, max_dq, x, record, k_stat,
-                          out_q, out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag,
-                          out_stat, out_status, out_nrun):
+@kernel(parallel=True)
+def arm_closed_loop_batch(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn,
+                          needs_model, ts, qd, dqd, ddqd, dist, use_dist, noise, use_noise,
+                          Ts, substeps, delay, quant, vel_from_pos, saturate, max_q, max_dq,
+                          x, k0, mem, record, k_stat, out_q, out_dq, out_u, out_ucmd, out_qm,
+                          out_dqm, out_diag, out_stat, out_status, out_nrun):
     """The single-run loop over a leading batch axis (prange over runs).
 
-    Per-run arrays carry a leading axis B: pp, pp2, cp, cs, pn, x, dist, noise and
-    the outputs; the reference (qd, dqd, ddqd), timing and sensor options are shared.
+    Per-run arrays carry a leading axis B: pp, pp2, tau_max1, tau_max2, cp, cs, pn, x,
+    mem, dist, noise and the outputs; the reference (qd, dqd, ddqd), timing and sensor
+    options are shared.
     """
     B = x.shape[0]
     for b in prange(B):
         st, nr = arm_closed_loop(
-            pp[b], pp2[b], k_change, kind, cp[b], cs[b], pn[b], needs_model, ts, qd, dqd,
-            ddqd, dist[b], use_dist, noise[b], use_noise, Ts, substeps, delay, quant,
-            vel_from_pos, saturate, max_q, max_dq, x[b], record, k_stat, out_q[b],
-            out_dq[b], out_u[b], out_ucmd[b], out_qm[b], out_dqm[b], out_diag[b],
-            out_stat[b])
+            pp[b], pp2[b], tau_max1[b], tau_max2[b], k_change, ref, cp[b], cs[b], pn[b],
+            needs_model, ts, qd, dqd, ddqd, dist[b], use_dist, noise[b], use_noise, Ts,
+            substeps, delay, quant, vel_from_pos, saturate, max_q, max_dq, x[b], k0, mem[b],
+            record, k_stat, out_q[b], out_dq[b], out_u[b], out_ucmd[b], out_qm[b],
+            out_dqm[b], out_diag[b], out_stat[b])
         out_status[b] = st
         out_nrun[b] = nr

@@ -1,0 +1,170 @@
+"""The controller registry: one registration makes a controller known everywhere.
+
+Two things are registered, each by the controller's own module:
+
+* a **controller class** with its compiled step, by the class decorator
+  :func:`register_controller`. The step is a numba kernel of the uniform signature
+  ``(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag)`` (p: the compiled
+  hyperparameters, s: learned state + scratch, M_hat/h_hat: the nominal model's terms
+  for model-based laws, tau and diag written in place). From that alone the compiled
+  closed loop and the batch run it (through a :class:`nsmc.compiled.KernelRef`, no
+  edit of the loop), and the class becomes a config kind of the same name.
+* **presets**: named ways to build a controller for a plant, as a config's
+  ``[controller] kind`` (``nsmc_recommended``, ``smc_model_free``, ...), by
+  :func:`register_preset`. A class registered without presets gets one, its kind,
+  built by :meth:`build_for` (``n_joints`` from the plant, ``Ts`` and the nominal model
+  where its constructor takes them).
+
+Configs, sweeps, ``nsmc run``, ``reproduce --controllers`` and the conformance tests
+read this registry; nothing else lists controllers.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..compiled import KernelRef
+from ..errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A registered controller class.
+
+    Attributes
+    ----------
+    kind : str
+        Its name in configs and records.
+    cls : type
+        The :class:`~nsmc.controllers.base.Controller` subclass.
+    kernel : numba dispatcher
+        The compiled step, uniform signature (module docstring).
+    fast_step : numba dispatcher or None
+        Optional entry ``(p, s, q, dq, qd, dqd, tau, diag)`` for laws that need
+        neither t, q_d'' nor a model (fewer arguments, less call overhead from Python).
+    reference : callable or None
+        ``reference(controller, seed) -> step`` building an independent numpy
+        implementation (:mod:`nsmc.reference`), called ``step(q, dq, qd, dqd, ddqd)``.
+    ref : KernelRef
+        The kernel as a compiled loop takes it.
+    """
+
+    kind: str
+    cls: type
+    kernel: Any
+    fast_step: Any = None
+    reference: Callable[..., Any] | None = None
+    ref: KernelRef = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ref", KernelRef(self.kind, self.kernel))
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named way to build a controller for a plant (a config ``kind``).
+
+    ``build(plant, Ts, **hyper)`` returns an unreset controller; ``hyper`` are the
+    config's other keys, checked against ``cls``'s constructor by the caller.
+    """
+
+    name: str
+    cls: type
+    build: Callable[..., Any]
+    description: str = ""
+
+
+_BY_CLASS: dict[type, ControllerSpec] = {}
+_PRESETS: dict[str, Preset] = {}
+
+
+def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
+                        reference: Callable[..., Any] | None = None,
+                        preset: bool = True) -> Callable[[type], type]:
+    """Class decorator registering a controller and its compiled step.
+
+    Parameters
+    ----------
+    kind : str
+        Config kind and record name (``[controller] kind = "<kind>"``).
+    kernel : numba dispatcher
+        Compiled step of the uniform signature (see the module docstring).
+    fast_step : numba dispatcher, optional
+        Reduced entry for Python calls (see :class:`ControllerSpec`).
+    reference : callable, optional
+        Builder of an independent numpy implementation.
+    preset : bool
+        Also register ``kind`` as a preset built by ``cls.build_for`` (default).
+    """
+    if not (isinstance(kind, str) and kind.isidentifier()):
+        raise ValueError(f"controller kind {kind!r} must be an identifier")
+
+    def decorate(cls: type) -> type:
+        for other in _BY_CLASS.values():
+            if other.kind == kind and other.cls.__qualname__ != cls.__qualname__:
+                raise ValueError(f"controller kind {kind!r} is already registered by "
+                                 f"{other.cls.__name__}")
+        cls.kind = kind
+        _BY_CLASS[cls] = ControllerSpec(kind, cls, kernel, fast_step, reference)
+        if preset and kind not in _PRESETS:
+            register_preset(kind, cls, cls.build_for, description=_first_line(cls))
+        return cls
+
+    return decorate
+
+
+def register_preset(name: str, cls: type, build: Callable[..., Any],
+                    description: str = "") -> None:
+    """Register ``name`` as a config kind building a ``cls`` for a plant:
+    ``build(plant, Ts, **hyper)``."""
+    if not (isinstance(name, str) and name.isidentifier()):
+        raise ValueError(f"preset name {name!r} must be an identifier")
+    _PRESETS[name] = Preset(name, cls, build, description)
+
+
+def _first_line(cls: type) -> str:
+    return (inspect.getdoc(cls) or cls.__name__).splitlines()[0]
+
+
+def spec_of(cls: type) -> ControllerSpec | None:
+    """The registration of ``cls`` or of its nearest registered base class."""
+    for c in cls.__mro__:
+        spec = _BY_CLASS.get(c)
+        if spec is not None:
+            return spec
+    return None
+
+
+def controller_specs() -> dict[str, ControllerSpec]:
+    """Every registered controller class, by kind."""
+    return {s.kind: s for s in _BY_CLASS.values()}
+
+
+def presets() -> dict[str, Preset]:
+    """Every registered preset (config kind), by name, in registration order."""
+    return dict(_PRESETS)
+
+
+def preset(name: Any) -> Preset:
+    """The preset ``name`` (ConfigError ``controller.kind`` if unknown)."""
+    p = _PRESETS.get(name) if isinstance(name, str) else None
+    if p is None:
+        raise ConfigError("controller.kind", name, f"one of {tuple(_PRESETS)}")
+    return p
+
+
+def build_controller(name: str, plant: Any, Ts: float, /, **hyper: Any) -> Any:
+    """Build preset ``name`` for ``plant`` at sample time ``Ts`` (s), with config
+    overrides ``hyper`` (plus ``nominal_scale`` for model-based controllers); unknown
+    keys raise ConfigError naming them."""
+    p = preset(name)
+    known = [k for k in p.cls._param_names() if k not in ("nominal", "n_joints")]
+    extra = ["nominal_scale"] if p.cls.needs_model else []
+    for k, v in hyper.items():
+        if k not in known and k not in extra:
+            raise ConfigError(f"controller.{k}", v,
+                              f"a known key: {', '.join(['kind', *extra, *known])}")
+    return p.build(plant, Ts, **hyper)

@@ -1,0 +1,129 @@
+"""Classical sliding mode control (14)-(18) with a nominal model's equivalent control.
+
+Model-based controllers are handed a *nominal* model: any object with
+``mass_matrix(q)`` and ``bias(q, dq)`` (C q' + f + gravity), e.g. a
+:class:`~nsmc.plants.two_link.TwoLinkArm` built with other parameters, or a Pinocchio
+model. It is a separate instance from the simulated plant.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..compiled import kernel
+from ..errors import ConfigError
+from .base import Capabilities, Controller, as_matrix, check_nominal, joint_count, nominal_model
+from .paper_values import PAPER_G_INIT, PAPER_K_INIT
+from .registry import register_controller
+from .switching import SWITCHINGS, switch
+
+
+# p = [m, switching, phi, G (m x 2m), K (m x m)]
+@kernel
+def smc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
+    """U = U_eq + K sw(S), U_eq = M_hat (q_d'' + G_v^-1 G_p e') + h_hat  (15),(19)-(21).
+
+    G = [G_p G_v] with G_v diagonal (checked at construction), S = G_p e + G_v e'.
+    """
+    m = int(p[0])
+    n = 2 * m
+    sw = int(p[1])
+    phi = p[2]
+    g0 = 3
+    k0 = 3 + m * n
+    # S and the acceleration along the surface
+    for j in range(m):
+        S = 0.0
+        Gpe = 0.0
+        for i in range(m):
+            S += p[g0 + j * n + i] * (qd[i] - q[i]) + p[g0 + j * n + m + i] * (dqd[i] - dq[i])
+            Gpe += p[g0 + j * n + i] * (dqd[i] - dq[i])
+        diag[j] = S
+        # temporarily keep v_j = q_d'' + G_v^-1 G_p e' in the U_c slot
+        diag[2 * m + j] = ddqd[j] + Gpe / p[g0 + j * n + m + j]
+    for i in range(m):
+        u = h_hat[i]
+        for j in range(m):
+            u += M_hat[i, j] * diag[2 * m + j]
+        diag[m + i] = u
+    for j in range(m):
+        uc = 0.0
+        for i in range(m):
+            uc += p[k0 + j * m + i] * switch(sw, diag[i], phi)
+        tau[j] = diag[m + j] + uc
+    for j in range(m):
+        diag[2 * m + j] = tau[j] - diag[m + j]
+    off = 3 * m
+    for i in range(m * n + m * m):
+        diag[off + i] = p[g0 + i]
+
+
+@register_controller("smc", kernel=smc_step)
+class SMC(Controller):
+    """Classical SMC (14)-(18): U = U_eq + U_c with the nominal-model U_eq (15) and
+    U_c = K sign(S) (16), K sat(S/phi) or K h(S) (17)-(18); S = G E.
+
+    Parameters
+    ----------
+    nominal : model
+        The controller's own model of the arm, for U_eq.
+    n_joints : int
+        Number of joints m.
+    G : array (m, 2m)
+        Sliding-surface slopes [Lambda, G_v], G_v diagonal positive.
+    K : array (m, m)
+        Switching gain, N m.
+    switching : {"sign", "sat", "sigmoid"}
+        The corrective term's function of S.
+    phi : float
+        Boundary-layer width of ``"sat"``.
+    """
+
+    needs_model = True
+    name = "smc"
+    nominal: Any
+    G: Any
+    K: Any
+    switching: str
+    phi: float
+
+    def __init__(self, *, nominal: Any, n_joints: int = 2, G: Any = PAPER_G_INIT,
+                 K: Any = PAPER_K_INIT, switching: str = "sigmoid", phi: float = 0.5) -> None:
+        self._store(nominal=nominal, n_joints=n_joints, G=G, K=K, switching=switching,
+                    phi=phi)
+
+    @classmethod
+    def build_for(cls, plant: Any, Ts: float, /, *, nominal_scale: float = 1.0,
+                  **hyper: Any) -> SMC:
+        """For a two-joint plant the paper's G and K; for m joints each joint gets the
+        paper base joint's surface (S_i = 20 e_i + e_i') and K = 0.8 diag(tau_max) (the
+        paper's 400 / 500 N m), unless given."""
+        m = int(plant.n_joints)
+        if m != 2 and "G" not in hyper:
+            eye = np.eye(m)
+            hyper["G"] = np.hstack([20.0 * eye, eye])
+            hyper.setdefault("K", np.diag(0.8 * np.asarray(plant.tau_max, float)))
+        return cls(nominal=nominal_model(plant, nominal_scale), n_joints=m, **hyper)
+
+    @property
+    def capabilities(self) -> Capabilities:
+        return Capabilities(needs_model=True, sliding_variable=True, equivalent_control=True)
+
+    def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
+        m = joint_count("smc", self.n_joints)
+        check_nominal("smc", self.nominal, m)
+        G = as_matrix("smc.G", self.G, (m, 2 * m))
+        K = as_matrix("smc.K", self.K, (m, m))
+        Gv = G[:, m:]
+        if not np.allclose(Gv, np.diag(np.diag(Gv))) or np.any(np.diag(Gv) <= 0):
+            raise ConfigError("smc.G", G.tolist(),
+                              "velocity block G[:, m:] diagonal with positive entries")
+        if not (isinstance(self.switching, str) and self.switching in SWITCHINGS):
+            raise ConfigError("smc.switching", self.switching, f"one of {tuple(SWITCHINGS)}")
+        phi = float(as_matrix("smc.phi", self.phi, ()))
+        if not phi > 0:
+            raise ConfigError("smc.phi", self.phi, "a number > 0")
+        p = np.concatenate([[m, SWITCHINGS[self.switching], phi], G.ravel(), K.ravel()])
+        return p, np.zeros(1)
