@@ -377,7 +377,7 @@ def test_ueq_relative_error_and_correlation(arm, smc_run):
 def test_summary_collects_every_metric(arm, smc_run):
     r = smc_run
     s = mt.summary(r, tau_max=arm.tau_max, boundary_layer=0.5, plant=arm, window=(0.2, 2.0))
-    assert tuple(s) == mt.SUMMARY_KEYS
+    assert list(s) == mt.metric_names() == list(mt.METRICS)
     assert all(len(v) == 2 and all(isinstance(x, float) for x in v) for v in s.values())
     w = (0.2, 2.0)
     np.testing.assert_array_equal(s["rms_error"], mt.rms_error(r, w))
@@ -389,8 +389,29 @@ def test_summary_collects_every_metric(arm, smc_run):
     np.testing.assert_array_equal(s["ueq_correlation"], mt.ueq_correlation(r, arm, w))
     json.dumps(s)
     s2 = mt.summary(r, tau_max=arm.tau_max, boundary_layer=0.5)
-    assert all(math.isnan(x) for x in s2["ueq_relative_error"] + s2["ueq_correlation"])
+    # without the true plant the equivalent-control metrics are not defined
+    assert s2["ueq_relative_error"] is None and s2["ueq_correlation"] is None
     assert s2["rms_error"] == mt.rms_error(r).tolist()
+
+
+def test_metrics_need_the_controllers_capabilities(arm, smc_run):
+    """A metric that needs a sliding variable or an equivalent control is None for a
+    run whose controller has none (read from the recorded capabilities), not computed
+    from whatever the diagnostics hold."""
+    from dataclasses import replace
+
+    r = smc_run
+    assert r.capabilities["sliding_variable"] and r.capabilities["equivalent_control"]
+    caps = {**r.capabilities, "sliding_variable": False, "equivalent_control": False}
+    params = {**r.params, "controller": {**r.params["controller"], "capabilities": caps}}
+    bare = replace(r, params=params)
+    ctx = mt.MetricContext(window=(0.2, 2.0), tau_max=arm.tau_max, plant=arm)
+    full, cut = mt.evaluate(r, ctx), mt.evaluate(bare, ctx)
+    for name, metric in mt.METRICS.items():
+        if metric.needs - {"plant"}:
+            assert full[name] is not None and cut[name] is None, name
+        else:
+            assert cut[name] == full[name], name
 
 
 @pytest.mark.parametrize("window", [(1.0, 0.5), (0.5, 0.5), (float("nan"), 1.0), "ab", 3.0,

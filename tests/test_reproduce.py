@@ -35,14 +35,9 @@ from nsmc.experiments.paper import (
 from nsmc.experiments.reproduce import reproduce
 from nsmc.plants import TwoLinkArm
 from nsmc.plots import chattering_names, envelope
-from nsmc.report import (
-    CSV_METRICS,
-    atomic_write_text,
-    json_safe,
-    metrics_csv,
-    metrics_json,
-    report_markdown,
-)
+from nsmc.io import atomic_write_text, to_jsonable
+from nsmc.metrics import metric_names
+from nsmc.report import metrics_csv, metrics_json, report_markdown
 from nsmc.sim import SimulationResult
 from nsmc.trajectories import paper_reference
 
@@ -450,7 +445,7 @@ def test_json_is_strict_and_nan_free(doc):
     text = metrics_json(doc)
     back = json.loads(text, parse_constant=lambda s: pytest.fail(f"non-JSON constant {s}"))
     assert back["controllers"].keys() == doc["controllers"].keys()
-    assert json_safe({"a": [1.0, float("nan"), float("inf")], "b": np.float64(2.0),
+    assert to_jsonable({"a": [1.0, float("nan"), float("inf")], "b": np.float64(2.0),
                       "c": np.array([np.nan, 1.0])}) == {"a": [1.0, None, None], "b": 2.0,
                                                           "c": [None, 1.0]}
 
@@ -461,7 +456,7 @@ def test_csv_round_trips_the_document(doc):
     for row in rows:
         c = doc["controllers"][row["controller"]]
         j = ("base", "elbow").index(row["joint"])
-        for k in CSV_METRICS:
+        for k in metric_names():
             v = c[k][j]
             assert (row[k] == "") == (v is None), (row["controller"], k)
             if v is not None:
@@ -470,7 +465,12 @@ def test_csv_round_trips_the_document(doc):
 
 def test_report_lists_every_claim_and_figure(doc):
     figs = ["fig07_reference.png", "compare_errors.png"]
-    md = report_markdown(doc, figs, 12.3, "nsmc_recommended")
+    experiment = QUICK.experiment(list(doc["controllers"]))
+    md = report_markdown(doc | {"wall_time_s": 12.3}, title=experiment.title,
+                         intro=experiment.intro({**doc, "wall_time_s": 12.3}),
+                         figures=[(f, f"caption of {f}") for f in figs],
+                         claims=experiment.claims.markdown(doc),
+                         figure_note=experiment.figure_note)
     for c in doc["claims"]:
         verdict = "PASS" if c["holds"] else "FAIL"
         assert f"**{c['id']} (`{c['controller']}`): {verdict}.**" in md

@@ -12,7 +12,8 @@ sampled values ``e_k = q_d(t_k) - q(t_k)`` and their averages are sample means.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -25,14 +26,14 @@ FloatArray = NDArray[np.float64]
 Window = tuple[float, float] | Sequence[float] | None
 
 SIGNALS = ("u", "u_cmd")
-SUMMARY_KEYS = (
-    "rms_error", "max_abs_error", "rms_velocity_error", "chattering_index", "hf_power_ratio",
-    "control_rms", "control_energy", "saturation_fraction", "reaching_time",
-    "ueq_relative_error", "ueq_correlation",
-)
+#: S_b for the reaching time of a controller without its own ``boundary_layer``: the
+#: paper NSMC's (docs/reproduction.md)
+DEFAULT_BOUNDARY_LAYER = 0.5
 
 __all__ = [
-    "SIGNALS", "SUMMARY_KEYS", "chattering_index", "control_energy", "control_rms",
+    "DEFAULT_BOUNDARY_LAYER", "METRICS", "Metric", "MetricContext", "SIGNALS",
+    "chattering_index", "evaluate", "metric_names", "register_metric", "control_energy",
+    "control_rms",
     "cycle_rms_error", "hf_power_ratio", "max_abs_error", "reaching_time", "rms_error",
     "rms_velocity_error", "saturation_fraction", "summary", "true_equivalent_control",
     "ueq_correlation", "ueq_relative_error",
@@ -571,51 +572,139 @@ def ueq_correlation(result: SimulationResult, plant: Any, window: Window = None)
 
 
 # --------------------------------------------------------------------------------------
-# all of them
+# The metric registry: every table, CSV, sweep row and claim reads it
 # --------------------------------------------------------------------------------------
-def summary(result: SimulationResult, *, tau_max: ArrayLike, boundary_layer: ArrayLike,
-            plant: Any = None, window: Window = None) -> dict[str, list[float]]:
-    """Every metric of this module, per joint, as lists of floats (keys: ``SUMMARY_KEYS``).
+@dataclass(frozen=True)
+class MetricContext:
+    """What a registered metric may use besides the result.
 
-    Defaults are used where a metric has options (chattering of the applied ``u``,
-    ``cutoff=50`` Hz, ``dwell=0.1`` s). ``reaching_time`` is measured on the whole run
-    (it is a time since the run's start); the rest over ``window``. The ``ueq_*``
-    entries are NaN unless ``plant`` is given and the result has ``U_eq`` and ``G``
-    diagnostics. NaN values are kept as float NaN; converting them for JSON is the
-    caller's choice.
-
-    Parameters
+    Attributes
     ----------
-    result : SimulationResult
-        The run.
-    tau_max : float or array (m,)
+    window : (float, float) or None
+        The evaluation window, s (the final cycle in reports).
+    tau_max : array (m,)
         Actuator torque limits, N m.
     boundary_layer : float or array (m,)
-        Boundary-layer half-width for the reaching time, units of S.
-    plant : model, optional
-        The simulated plant, for the equivalent-control metrics.
-    window : (float, float), optional
-        Keep samples with t0 <= t < t1, s. None: the whole run.
-
-    Returns
-    -------
-    dict of str to list of float
-        One list of m values per metric.
+        S_b for reaching times, units of S.
+    plant : model or None
+        The simulated plant, for metrics that compare with its true dynamics.
     """
-    m = result.n_joints
-    nan = np.full(m, np.nan)
-    out: dict[str, FloatArray] = {
-        "rms_error": rms_error(result, window),
-        "max_abs_error": max_abs_error(result, window),
-        "rms_velocity_error": rms_velocity_error(result, window),
-        "chattering_index": chattering_index(result, window),
-        "hf_power_ratio": hf_power_ratio(result, window),
-        "control_rms": control_rms(result, window),
-        "control_energy": control_energy(result, window),
-        "saturation_fraction": saturation_fraction(result, tau_max, window),
-        "reaching_time": reaching_time(result, boundary_layer),
-    }
-    has_ueq = plant is not None and "U_eq" in result.diagnostics and "G" in result.diagnostics
-    out["ueq_relative_error"] = ueq_relative_error(result, plant, window) if has_ueq else nan
-    out["ueq_correlation"] = ueq_correlation(result, plant, window) if has_ueq else nan
-    return {k: [float(x) for x in out[k]] for k in SUMMARY_KEYS}
+
+    window: Window
+    tau_max: Any
+    boundary_layer: Any = DEFAULT_BOUNDARY_LAYER
+    plant: Any = None
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A registered per-joint metric.
+
+    Attributes
+    ----------
+    name : str
+        Key in metrics.json, the CSV and sweep rows.
+    compute : callable
+        ``compute(result, ctx) -> array (m,)``.
+    unit : str
+        Unit of the value (for tables and docs).
+    title : str
+        Column title in reports.
+    needs : frozenset of str
+        Capabilities of the controller it needs (``"sliding_variable"``,
+        ``"equivalent_control"``) and ``"plant"`` if it needs the true plant; where one
+        is missing the metric is reported as None (not defined), never guessed.
+    table : bool
+        Shown in report tables (every metric goes into JSON and CSV).
+    """
+
+    name: str
+    compute: Callable[[SimulationResult, MetricContext], Any]
+    unit: str
+    title: str
+    needs: frozenset[str] = field(default_factory=frozenset)
+    table: bool = True
+
+
+METRICS: dict[str, Metric] = {}
+
+
+def register_metric(name: str, *, unit: str, title: str, needs: Sequence[str] = (),
+                    table: bool = True) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator registering ``compute(result, ctx) -> (m,)`` as metric ``name``;
+    registration order is report column order."""
+    allowed = {"sliding_variable", "equivalent_control", "plant"}
+    if not set(needs) <= allowed:
+        raise ValueError(f"metric {name!r}: needs {sorted(needs)} not within {sorted(allowed)}")
+
+    def decorate(fn: Callable[..., Any]) -> Callable[..., Any]:
+        METRICS[name] = Metric(name, fn, unit, title, frozenset(needs), table)
+        return fn
+
+    return decorate
+
+
+def metric_names(table_only: bool = False) -> list[str]:
+    """Registered metric names in order (only the report-table ones if asked)."""
+    return [k for k, v in METRICS.items() if v.table or not table_only]
+
+
+def _applies(metric: Metric, result: SimulationResult, ctx: MetricContext) -> bool:
+    caps = result.capabilities
+    for need in metric.needs:
+        if need == "plant":
+            if ctx.plant is None:
+                return False
+        elif not caps.get(need, False):
+            return False
+    return True
+
+
+def evaluate(result: SimulationResult, ctx: MetricContext,
+             names: Sequence[str] | None = None) -> dict[str, list[float] | None]:
+    """Every registered metric (or ``names``) of ``result``, per joint, as lists of
+    floats; None where the metric is not defined for this controller or context (see
+    :attr:`Metric.needs`). NaN values are kept as float NaN."""
+    out: dict[str, list[float] | None] = {}
+    for name in (list(METRICS) if names is None else names):
+        metric = METRICS[name]
+        if not _applies(metric, result, ctx):
+            out[name] = None
+            continue
+        out[name] = [float(x) for x in np.asarray(metric.compute(result, ctx), float)]
+    return out
+
+
+register_metric("rms_error", unit="rad", title="RMS e (rad)")(
+    lambda r, c: rms_error(r, c.window))
+register_metric("max_abs_error", unit="rad", title="max abs e (rad)")(
+    lambda r, c: max_abs_error(r, c.window))
+register_metric("rms_velocity_error", unit="rad/s", title="RMS e' (rad/s)", table=False)(
+    lambda r, c: rms_velocity_error(r, c.window))
+register_metric("chattering_index", unit="N m/s", title="chattering index (N m/s)")(
+    lambda r, c: chattering_index(r, c.window))
+register_metric("hf_power_ratio", unit="1", title="HF power ratio")(
+    lambda r, c: hf_power_ratio(r, c.window))
+register_metric("control_rms", unit="N m", title="RMS u (N m)")(
+    lambda r, c: control_rms(r, c.window))
+register_metric("control_energy", unit="N^2 m^2 s", title="int u^2 dt", table=False)(
+    lambda r, c: control_energy(r, c.window))
+register_metric("saturation_fraction", unit="1", title="saturated fraction")(
+    lambda r, c: saturation_fraction(r, c.tau_max, c.window))
+# a time since the run's start: measured on the whole run, not the window
+register_metric("reaching_time", unit="s", title="reaching time (s)",
+                needs=("sliding_variable",))(
+    lambda r, c: reaching_time(r, c.boundary_layer))
+register_metric("ueq_relative_error", unit="1", title="U_eq rel. error",
+                needs=("equivalent_control", "plant"))(
+    lambda r, c: ueq_relative_error(r, c.plant, c.window))
+register_metric("ueq_correlation", unit="1", title="U_eq corr.",
+                needs=("equivalent_control", "plant"))(
+    lambda r, c: ueq_correlation(r, c.plant, c.window))
+
+
+def summary(result: SimulationResult, *, tau_max: ArrayLike, boundary_layer: ArrayLike,
+            plant: Any = None, window: Window = None) -> dict[str, list[float] | None]:
+    """Every registered metric over ``window`` (see :func:`evaluate`)."""
+    return evaluate(result, MetricContext(window=window, tau_max=tau_max,
+                                          boundary_layer=boundary_layer, plant=plant))

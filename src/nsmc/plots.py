@@ -27,11 +27,11 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from .figures import FigureContext, register_figure
 from .io import atomic_path
-from .metrics import chattering_index
+from .metrics import chattering_index, cycle_rms_error
 from .sim.result import SimulationResult
 
-JOINTS = ("base", "elbow")
 STYLE = ({"linestyle": "-", "color": "C0"}, {"linestyle": "--", "color": "C3"})
 DPI = 110
 
@@ -62,8 +62,9 @@ def _tidy_all(fig: Figure) -> Figure:
     return fig
 
 
-def _joint_label(i: int) -> str:
-    return JOINTS[i] if i < len(JOINTS) else f"joint {i + 1}"
+def _joint_label(names: Sequence[str] | None, i: int) -> str:
+    """Joint i's name (as the plant names it, recorded in the result)."""
+    return str(names[i]) if names is not None and i < len(names) else f"joint {i + 1}"
 
 
 def _style(i: int) -> dict[str, Any]:
@@ -145,7 +146,8 @@ def _time_figure(r: SimulationResult, Y: np.ndarray, title: str, ylabel: str,
 
 
 # --- the paper's figures -----------------------------------------------------------------
-def fig_reference(reference: Any, duration: float, Ts: float = 0.002) -> Figure:
+def fig_reference(reference: Any, duration: float, Ts: float = 0.002,
+                  joint_names: Sequence[str] | None = None) -> Figure:
     """Fig. 7: the reference joint positions over (up to) two periods."""
     period = float(getattr(reference, "period", duration))
     t_end = min(duration, 2 * period) if np.isfinite(period) else duration
@@ -154,8 +156,8 @@ def fig_reference(reference: Any, duration: float, Ts: float = 0.002) -> Figure:
     fig, (a, b) = _figure(2, 1, figsize=(8, 5.6), sharex=True)
     fig.suptitle(f"Fig. 7: reference joint positions (period {period:g} s)")
     for i in range(qd.shape[1]):
-        a.plot(t, qd[:, i], label=_joint_label(i), **_style(i))
-        b.plot(t, dqd[:, i], label=_joint_label(i), **_style(i))
+        a.plot(t, qd[:, i], label=_joint_label(joint_names, i), **_style(i))
+        b.plot(t, dqd[:, i], label=_joint_label(joint_names, i), **_style(i))
     a.set_ylabel("q_d (rad)")
     b.set_ylabel("q_d' (rad/s)")
     b.set_xlabel("time (s)")
@@ -167,7 +169,7 @@ def fig_reference(reference: Any, duration: float, Ts: float = 0.002) -> Figure:
 
 def fig_errors(r: SimulationResult, label: str, final: tuple[float, float]) -> Figure:
     """Fig. 8: angular errors e = q_d - q."""
-    labels = [f"e{i + 1} ({_joint_label(i)})" for i in range(r.n_joints)]
+    labels = [f"e{i + 1} ({_joint_label(r.joint_names, i)})" for i in range(r.n_joints)]
     return _time_figure(r, r.e, f"Fig. 8: angular errors, {label}", "e (rad)", labels,
                         final, "final cycle")
 
@@ -177,7 +179,8 @@ def fig_phase(r: SimulationResult, joint: int, label: str, final: tuple[float, f
     """Figs. 9-10: phase plane (e vs e') of one joint, whole run and final cycle."""
     fig, (a, b) = _figure(1, 2, figsize=(10, 4.6))
     num = 9 + joint
-    fig.suptitle(f"Fig. {num}: phase plane, {_joint_label(joint)} joint, {label}")
+    fig.suptitle(f"Fig. {num}: phase plane, {_joint_label(r.joint_names, joint)} joint, "
+                 f"{label}")
     e, de = r.e[:, joint], r.de[:, joint]
     k = _mask(r.t, final)
     st = _style(joint)
@@ -324,7 +327,7 @@ def fig_K11_S1(r: SimulationResult, label: str, initial: tuple[float, float],
 
 def fig_control(r: SimulationResult, label: str, final: tuple[float, float]) -> Figure:
     """Fig. 17: the controller outputs (applied torques)."""
-    labels = [f"u{i + 1} ({_joint_label(i)})" for i in range(r.n_joints)]
+    labels = [f"u{i + 1} ({_joint_label(r.joint_names, i)})" for i in range(r.n_joints)]
     return _time_figure(r, r.u, f"Fig. 17: control torques, {label}", "u (N m)", labels,
                         final, "final cycle")
 
@@ -333,7 +336,8 @@ def fig_equivalent_control(r: SimulationResult, label: str, final: tuple[float, 
                            true_ueq: np.ndarray | None = None) -> Figure:
     """Fig. 18: NN1's U_eq_hat, with the true U_eq (dashed, light) for comparison."""
     U = r.diagnostics["U_eq"]
-    labels = [f"U_eq_hat{i + 1} ({_joint_label(i)})" for i in range(r.n_joints)]
+    labels = [f"U_eq_hat{i + 1} ({_joint_label(r.joint_names, i)})"
+              for i in range(r.n_joints)]
     fig, a, b = _two_panel(f"Fig. 18: estimated equivalent control, {label}", "U_eq (N m)")
     if true_ueq is not None:
         for ax, w in ((a, None), (b, final)):
@@ -366,7 +370,8 @@ def _compare(results: dict[str, SimulationResult], signal: str, ylabel: str, tit
              linthresh: float | None = None) -> Figure:
     """Panels joint x window; switching (chattering) torques drawn as light bands and
     left out of the axis scaling so that the smooth controllers stay readable."""
-    m = next(iter(results.values())).n_joints
+    first = next(iter(results.values()))
+    m, names = first.n_joints, first.joint_names
     fig, axes = _figure(m, len(windows), figsize=(6.4 * len(windows), 3.6 * m),
                         squeeze=False)
     fig.suptitle(title)
@@ -391,7 +396,7 @@ def _compare(results: dict[str, SimulationResult], signal: str, ylabel: str, tit
                 lim = max(lim, float(np.max(np.abs(Y[k, j]))))
                 ax.plot(tt, yy, color=color, linewidth=1.0, linestyle=_style(j)["linestyle"],
                         label=name, zorder=2)
-            ax.set_title(f"{_joint_label(j)} joint, {wname} ({_window_text(w)})",
+            ax.set_title(f"{_joint_label(names, j)} joint, {wname} ({_window_text(w)})",
                          fontsize=10)
             ax.set_xlabel("time (s)")
             ax.set_ylabel(ylabel.format(j=j + 1))
@@ -432,7 +437,8 @@ def fig_compare_control(results: dict[str, SimulationResult], initial: tuple[flo
                     windows)
 
 
-def fig_learning_curves(curves: dict[str, np.ndarray], period: float) -> Figure:
+def fig_learning_curves(curves: dict[str, np.ndarray], period: float,
+                        joint_names: Sequence[str] | None = None) -> Figure:
     """Per-cycle RMS position error of every controller (log scale)."""
     m = next(iter(curves.values())).shape[1]
     fig, axes = _figure(1, m, figsize=(6 * m, 4.2), squeeze=False)
@@ -443,65 +449,13 @@ def fig_learning_curves(curves: dict[str, np.ndarray], period: float) -> Figure:
             t = (np.arange(c.shape[0]) + 1) * period
             ax.semilogy(t, c[:, j], marker="." if c.shape[0] < 30 else None,
                         color=f"C{n % 10}", linestyle=_style(j)["linestyle"], label=name)
-        ax.set_title(f"{_joint_label(j)} joint", fontsize=10)
+        ax.set_title(f"{_joint_label(joint_names, j)} joint", fontsize=10)
         ax.set_xlabel("end of cycle (s)")
         ax.set_ylabel(f"RMS e{j + 1} over the cycle (rad)")
         ax.grid(True, which="both", alpha=0.3)
     h, lab = axes[0, 0].get_legend_handles_labels()
     fig.legend(h, lab, loc="outside lower center", ncol=min(len(lab), 8), fontsize=8)
     return fig
-
-
-def paper_figures(r: SimulationResult, label: str, out_dir: str | os.PathLike, *,
-                  reference: Any, final: tuple[float, float], initial: tuple[float, float],
-                  boundary_layer: float, true_ueq: np.ndarray | None = None
-                  ) -> dict[str, Path]:
-    """Write Figs. 7-18 of one NSMC run into ``out_dir``; returns {file name: path}."""
-    out = Path(out_dir)
-    G_end = r.diagnostics["G"][-1] if r.t.size else None
-    figs: dict[str, Any] = {
-        "fig07_reference.png": lambda: fig_reference(reference, float(r.t[-1] + r.Ts),
-                                                     r.Ts),
-        "fig08_errors.png": lambda: fig_errors(r, label, final),
-        "fig09_phase_base.png": lambda: fig_phase(r, 0, label, final, G_end),
-        "fig10_phase_elbow.png": lambda: fig_phase(r, 1, label, final, G_end),
-        "fig11_G_lambda.png": lambda: fig_gains(
-            r, "G", [(0, 0), (1, 1)], 11, "position slopes G11, G22", "1/s", label,
-            initial),
-        "fig12_G_velocity.png": lambda: fig_gains(
-            r, "G", [(0, 2), (1, 3)], 12, "velocity coefficients G13, G24",
-            "dimensionless", label, initial),
-        "fig13_K_diagonal.png": lambda: fig_gains(
-            r, "K", [(0, 0), (1, 1)], 13, "diagonal gains K11, K22", "N m", label,
-            initial),
-        "fig14_K_offdiagonal.png": lambda: fig_gains(
-            r, "K", [(0, 1), (1, 0)], 14, "off-diagonal gains K12, K21", "N m", label,
-            initial),
-        "fig15_slope_S_e.png": lambda: fig_slope_S_e(r, label, initial, boundary_layer),
-        "fig16_K11_S1.png": lambda: fig_K11_S1(r, label, initial, boundary_layer),
-        "fig17_control.png": lambda: fig_control(r, label, final),
-        "fig18_equivalent_control.png": lambda: fig_equivalent_control(r, label, final,
-                                                                       true_ueq),
-    }
-    return {name: save_figure(make(), out / name) for name, make in figs.items()}
-
-
-def comparison_figures(results: dict[str, SimulationResult], out_dir: str | os.PathLike, *,
-                       initial: tuple[float, float], final: tuple[float, float],
-                       curves: dict[str, np.ndarray] | None = None,
-                       period: float | None = None) -> dict[str, Path]:
-    """Write compare_errors.png, compare_control.png (and compare_cycles.png)."""
-    out = Path(out_dir)
-    paths = {
-        "compare_errors.png": save_figure(fig_compare_errors(results, initial, final),
-                                          out / "compare_errors.png"),
-        "compare_control.png": save_figure(fig_compare_control(results, initial, final),
-                                           out / "compare_control.png"),
-    }
-    if curves and period:
-        paths["compare_cycles.png"] = save_figure(fig_learning_curves(curves, period),
-                                                  out / "compare_cycles.png")
-    return paths
 
 
 # --------------------------------------------------------------------------------------
@@ -519,7 +473,7 @@ def fig_joint_signals(r: SimulationResult, Y: np.ndarray, title: str, ylabel: st
     """Every joint's signal ``Y`` (N, m): whole run and the final window."""
     m = Y.shape[1]
     styles = _joint_styles(m)
-    names = [_joint_label(i) if m <= 2 else f"joint {i + 1}" for i in range(m)]
+    names = [_joint_label(r.joint_names, i) for i in range(m)]
     fig, (a, b) = _figure(2, 1, figsize=(8, 6.4))
     fig.suptitle(title)
     for ax, window, sub in ((a, None, "whole run"), (b, final, _window_text(final))):
@@ -535,31 +489,97 @@ def fig_joint_signals(r: SimulationResult, Y: np.ndarray, title: str, ylabel: st
     return fig
 
 
-def scenario_figures(r: SimulationResult, out_dir: str | os.PathLike, *, title: str,
-                     final: tuple[float, float]) -> list[str]:
-    """Errors, torques, and (if present) NN1's U_eq and the adapted gains of one run of
-    any manipulator; returns the file names written into ``out_dir``."""
-    out = Path(out_dir)
-    figs: dict[str, Any] = {
-        "errors.png": lambda: fig_joint_signals(r, r.e, f"{title}: position errors",
-                                                "e = q_d - q (rad)", final),
-        "control.png": lambda: fig_joint_signals(r, r.u, f"{title}: applied torques",
-                                                 "u (N m)", final),
-    }
-    d = r.diagnostics
-    if d.get("U_eq") is not None and np.any(d["U_eq"]):
-        figs["equivalent_control.png"] = lambda: fig_joint_signals(
-            r, d["U_eq"], f"{title}: equivalent control (controller's)", "U_eq (N m)", final)
-    if d.get("K") is not None and d["K"].size and np.ptp(d["K"]) > 0:
-        m = r.n_joints
-        idx = np.arange(m)
-        figs["gains_K.png"] = lambda: fig_joint_signals(
-            r, d["K"][:, idx, idx], f"{title}: diagonal gains K_jj", "K_jj (N m)", final)
-        figs["gains_slope.png"] = lambda: fig_joint_signals(
-            r, d["G"][:, idx, idx] / d["G"][:, idx, m + idx],
-            f"{title}: surface slopes G_jj / G_j,m+j", "slope (1/s)", final)
-    written = []
-    for name, make in figs.items():
-        save_figure(make(), out / name)
-        written.append(name)
-    return written
+# --------------------------------------------------------------------------------------
+# Registered figures (nsmc.figures): one run's signals, and comparisons of runs
+# --------------------------------------------------------------------------------------
+def _title(ctx: FigureContext) -> str:
+    return f"{ctx.title}: {ctx.primary}" if ctx.title else str(ctx.primary)
+
+
+@register_figure("errors.png", "Position errors e = q_d - q of every joint: whole run and "
+                 "the final window.", groups=("run",))
+def _run_errors(ctx: FigureContext) -> Figure | None:
+    r = ctx.main
+    if r is None or not r.t.size:
+        return None
+    return fig_joint_signals(r, r.e, f"{_title(ctx)}: position errors", "e = q_d - q (rad)",
+                             ctx.final)
+
+
+@register_figure("control.png", "Applied torques of every joint: whole run and the final "
+                 "window.", groups=("run",))
+def _run_control(ctx: FigureContext) -> Figure | None:
+    r = ctx.main
+    if r is None or not r.t.size:
+        return None
+    return fig_joint_signals(r, r.u, f"{_title(ctx)}: applied torques", "u (N m)", ctx.final)
+
+
+@register_figure("equivalent_control.png", "The controller's equivalent-control term U_eq "
+                 "(its model's, or NN1's estimate) per joint.", groups=("run",))
+def _run_ueq(ctx: FigureContext) -> Figure | None:
+    r = ctx.main
+    if r is None or not r.t.size or not r.capabilities.get("equivalent_control"):
+        return None
+    return fig_joint_signals(r, r.diagnostics["U_eq"],
+                             f"{_title(ctx)}: equivalent control (controller's)",
+                             "U_eq (N m)", ctx.final)
+
+
+def _adapts_gains(r: SimulationResult | None) -> bool:
+    return (r is not None and bool(r.t.size) and bool(r.capabilities.get("sliding_variable"))
+            and bool(r.capabilities.get("learns")))
+
+
+@register_figure("gains_K.png", "Adapted diagonal gains K_jj (NN2's weights).",
+                 groups=("run",))
+def _run_gains_K(ctx: FigureContext) -> Figure | None:
+    r = ctx.main
+    if not _adapts_gains(r):
+        return None
+    assert r is not None
+    idx = np.arange(r.n_joints)
+    return fig_joint_signals(r, r.diagnostics["K"][:, idx, idx],
+                             f"{_title(ctx)}: diagonal gains K_jj", "K_jj (N m)", ctx.final)
+
+
+@register_figure("gains_slope.png", "Adapted sliding-surface slopes G_jj / G_j,m+j.",
+                 groups=("run",))
+def _run_gains_slope(ctx: FigureContext) -> Figure | None:
+    r = ctx.main
+    if not _adapts_gains(r):
+        return None
+    assert r is not None
+    m = r.n_joints
+    idx = np.arange(m)
+    G = r.diagnostics["G"]
+    return fig_joint_signals(r, G[:, idx, idx] / G[:, idx, m + idx],
+                             f"{_title(ctx)}: surface slopes G_jj / G_j,m+j",
+                             "slope (1/s)", ctx.final)
+
+
+@register_figure("compare_errors.png", "Position errors of all controllers over the first "
+                 "and the final reference cycle.", groups=("compare",))
+def _compare_errors(ctx: FigureContext) -> Figure | None:
+    runs = {n: r for n, r in ctx.runs.items() if r.t.size}
+    return fig_compare_errors(runs, ctx.initial, ctx.final) if runs else None
+
+
+@register_figure("compare_control.png", "Applied torques of all controllers over the first "
+                 "and the final reference cycle.", groups=("compare",))
+def _compare_control(ctx: FigureContext) -> Figure | None:
+    runs = {n: r for n, r in ctx.runs.items() if r.t.size}
+    return fig_compare_control(runs, ctx.initial, ctx.final) if runs else None
+
+
+@register_figure("compare_cycles.png", "RMS position error per reference cycle, all "
+                 "controllers.", groups=("compare",))
+def _compare_cycles(ctx: FigureContext) -> Figure | None:
+    if not np.isfinite(ctx.period):
+        return None
+    curves = {n: cycle_rms_error(r, ctx.period) for n, r in ctx.runs.items() if r.t.size}
+    curves = {n: c for n, c in curves.items() if c.shape[0]}
+    if not curves:
+        return None
+    names = next(iter(ctx.runs.values())).joint_names
+    return fig_learning_curves(curves, ctx.period, names)

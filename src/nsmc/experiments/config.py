@@ -43,7 +43,7 @@ import inspect
 import math
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -54,25 +54,11 @@ from ..errors import ConfigError
 from ..plants import TwoLinkArm, TwoLinkArmParams
 from ..sim import SimOptions
 from ..trajectories import reference_from_dict
+from .pipeline import Scenario
 
 SECTIONS = ("plant", "controller", "reference", "sim", "disturbance", "change", "run", "sweep")
 PLANT_KINDS = ("two_link", "pinocchio", "mujoco", "ur5", "panda", "panda_mujoco")
 DISTURBANCE_KINDS = ("constant", "sine", "step")
-
-
-@dataclass
-class Scenario:
-    """Everything one run needs, built from a config."""
-
-    name: str
-    plant: Any
-    controller: Any
-    reference: Any
-    options: SimOptions
-    duration: float
-    seed: int
-    initial_error: Any
-    config: dict[str, Any]
 
 
 def _take(section: dict[str, Any], key: str, default: Any, kind: Callable[[Any], Any],
@@ -280,19 +266,14 @@ def _changed_plant(cfg: dict[str, Any], plant: Any) -> tuple[float | None, Any]:
     payload = _number(cfg, "payload", 0.0, "change", "a mass in kg")
     fscale = _number(cfg, "friction_scale", 1.0, "change", "a factor >= 0", lambda v: v >= 0)
     _no_extra(cfg, "change", ["time", "payload", "friction_scale"])
-    if isinstance(plant, TwoLinkArm):
-        pr = plant.params
-        try:
-            new = TwoLinkArm(pr.with_payload(payload) if payload else pr)
-        except ConfigError as exc:
-            raise ConfigError("change.payload", payload, exc.allowed) from None
-        if fscale != 1.0:
-            new = new.with_params(viscous=tuple(v * fscale for v in pr.viscous),
-                                  coulomb=tuple(v * fscale for v in pr.coulomb))
-        return t, new
-    if hasattr(plant, "changed"):
+    if not hasattr(plant, "changed"):
+        raise ConfigError("change", cfg,
+                          f"a plant that supports changes (not {type(plant).__name__})")
+    try:
         return t, plant.changed(payload=payload, friction_scale=fscale)
-    raise ConfigError("change", cfg, f"a plant that supports changes (not {type(plant).__name__})")
+    except ConfigError as exc:  # the plant names the field without its section
+        raise ConfigError(f"change.{exc.field.split('.')[-1]}", exc.value, exc.allowed) \
+            from None
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -343,6 +324,7 @@ def scenario_from_dict(cfg: dict[str, Any], base: Path = Path("."),
     seed = _take(run, "seed", 0, _seed, "run", "an integer >= 0")
     e0 = _take(run, "initial_error", None, _vector(m), "run", f"{m} position errors (rad)")
     _no_extra(run, "run", ["duration", "seed", "initial_error"])
+    label = str(cfg.get("controller", {}).get("kind", controller.kind))
     return Scenario(name=name, plant=plant, controller=controller, reference=reference,
                     options=options, duration=duration, seed=seed, initial_error=e0,
-                    config=cfg)
+                    config=cfg, label=label)

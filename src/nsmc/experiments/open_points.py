@@ -17,14 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics
 from ..controllers import NSMC, SMC
 from ..controllers.nsmc import RECOMMENDED_OVERRIDES
 from ..errors import ConfigError
 from ..io import atomic_write_text
 from ..plants import TwoLinkArm
-from ..sim import SimOptions, simulate
+from ..sim import SimOptions
 from ..trajectories import final_cycle, paper_reference
+from .pipeline import Scenario, scenario_metrics
 
 RATE = {"nn2_increments": "rate"}
 NN1 = {"nn1_bias": True, "input_max": (1.5, 3.0), "U_max": (100.0, 40.0)}
@@ -89,18 +89,20 @@ def run_study(duration: float = 100.0, variants: list[str] | None = None, seed: 
     e0 = (0.1, 0.1)
     opts = SimOptions()
 
-    def measure(ctrl: Any) -> dict[str, Any]:
+    def measure(name: str, ctrl: Any) -> dict[str, Any]:
+        sc = Scenario(name=name, plant=arm, controller=ctrl, reference=ref, options=opts,
+                      duration=duration, seed=seed, initial_error=e0, window=window)
         t = time.perf_counter()
-        r = simulate(arm, ctrl, ref, duration, options=opts, initial_error=e0, seed=seed)
+        r = sc.simulate()
         row: dict[str, Any] = {"success": r.success, "message": r.message,
                                "wall_s": time.perf_counter() - t}
         if not r.success or r.t[-1] < window[0]:
             return row
-        row["rms_error"] = metrics.rms_error(r, window).tolist()
-        row["chattering_index"] = metrics.chattering_index(r, window).tolist()
-        if np.any(r.diagnostics["U_eq"]):
-            row["ueq_correlation"] = metrics.ueq_correlation(r, arm, window).tolist()
-            row["ueq_relative_error"] = metrics.ueq_relative_error(r, arm, window).tolist()
+        m = scenario_metrics(sc, r)
+        keys = ["rms_error", "chattering_index"]
+        if r.capabilities.get("equivalent_control"):
+            keys += ["ueq_correlation", "ueq_relative_error"]
+        row.update({k: m[k] for k in keys})
         row["K11_final"] = float(r.diagnostics["K"][-1, 0, 0])
         row["G11_final"] = float(r.diagnostics["G"][-1, 0, 0])
         row["G13_final"] = float(r.diagnostics["G"][-1, 0, 2])
@@ -117,7 +119,7 @@ def run_study(duration: float = 100.0, variants: list[str] | None = None, seed: 
 
         iterator = tqdm(jobs, desc="study", unit="run")
     for name, ctrl, desc in iterator:
-        rows[name] = {"description": desc, **measure(ctrl)}
+        rows[name] = {"description": desc, **measure(name, ctrl)}
     mf = np.asarray(rows["smc_model_free"]["rms_error"])
     sign = np.asarray(rows["smc_sign"]["chattering_index"])
     for row in rows.values():

@@ -26,29 +26,41 @@ The model-based controllers (computed torque, classical SMC) get their own nomin
 ``TwoLinkArm.paper().scaled(nominal_scale)``: with the default ``nominal_scale = 1`` it
 has the true parameters, as the paper's classical SMC knows the model.
 
+Any other registered controller preset (``nsmc.controllers.presets()``) can be named
+too: it is built for the paper arm by its own sizing rule.
+
 The robustness scenario (claim C6) is the same run with a tip payload of
 ``payload_mass`` kg added at ``duration / 2``.
 
-:func:`evaluate_claims` measures the paper's claims C1-C6 from the runs; every verdict
-is computed from the numbers, never set by hand.
+This module is a *preset* of the experiment pipeline (:mod:`.pipeline`):
+:meth:`PaperScenario.scenarios` returns the named runs, :class:`PaperClaims` is the
+claims plug-in (:func:`evaluate_claims` measures the paper's claims C1-C6 from the runs;
+every verdict is computed from the numbers, never set by hand), and the paper's
+figures (Figs. 7-18) are registered here with their captions.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, plots
+from .. import metrics as mt
 from ..controllers import NSMC, PD, SMC, ComputedTorque, Controller
 from ..controllers.paper_values import PAPER_G_INIT, PAPER_K_INIT
+from ..controllers.registry import build_controller, presets
 from ..errors import ConfigError
-from ..io import to_jsonable as _jsonable
+from ..figures import FigureContext, figure_group, register_figure
+from ..io import to_jsonable
 from ..plants import TwoLinkArm
-from ..sim import SimOptions, SimulationResult, simulate
+from ..report import claim_numbers, claims_list, num
+from ..sim import SimOptions, SimulationResult
 from ..trajectories import final_cycle, paper_reference
+from .pipeline import Experiment, Scenario, document, scenario_metrics
 
 # Simulated time of the full reproduction, s: 50 reference cycles, chosen so that NN1
 # (trained online by feedback-error learning, mu = 0.04) has time to converge.
@@ -61,12 +73,6 @@ CONTROLLERS = ("pd", "computed_torque", "smc_sign", "smc_sat", "smc_sigmoid",
 # run a second time with the mid-run payload (C6)
 ROBUSTNESS_CONTROLLERS = ("nsmc", "nsmc_recommended", "smc_model_free")
 NSMC_VARIANTS = ("nsmc", "nsmc_recommended")
-# controllers with a sliding variable S (reaching time is defined)
-SLIDING_CONTROLLERS = ("smc_sign", "smc_sat", "smc_sigmoid", "smc_model_free", "nsmc",
-                       "nsmc_recommended")
-# controllers with an equivalent-control term U_eq (their model's, or NN1's estimate)
-UEQ_CONTROLLERS = ("smc_sign", "smc_sat", "smc_sigmoid", "nsmc", "nsmc_recommended")
-
 
 
 @dataclass(frozen=True)
@@ -168,7 +174,9 @@ class PaperScenario:
             return NSMC.paper(Ts=self.Ts)
         if name == "nsmc_recommended":
             return NSMC.recommended(Ts=self.Ts)
-        raise ConfigError("controller", name, f"one of {', '.join(CONTROLLERS)}")
+        if name in presets():  # any other registered controller, by its own sizing rule
+            return build_controller(name, self.plant(), self.Ts)
+        raise ConfigError("controller", name, f"one of {', '.join(controller_names())}")
 
     def final_window(self) -> tuple[float, float]:
         """The last full reference cycle [t0, t1), s (:func:`nsmc.trajectories.final_cycle`)."""
@@ -196,17 +204,49 @@ class PaperScenario:
         d["nominal"] = self.nominal().params.to_dict()
         d["reference"] = self.reference().to_dict()
         d["options"] = self.options().to_dict()
-        d["controllers"] = {n: {"class": type(c).__name__, "params": _jsonable(
+        d["controllers"] = {n: {"class": type(c).__name__, "params": to_jsonable(
             {k: v for k, v in c.get_params().items() if k != "nominal"})}
             for n in CONTROLLERS for c in [self.controller(n)]}
         return d
 
+    def scenario(self, name: str, payload: bool = False) -> Scenario:
+        """The pipeline scenario of controller ``name`` (``<name>_payload``, a variant
+        of ``name``, with the mid-run payload)."""
+        return Scenario(
+            name=f"{name}_payload" if payload else name, plant=self.plant(),
+            controller=self.controller(name), reference=self.reference(),
+            options=self.options(payload), duration=self.duration, seed=self.seed,
+            initial_error=list(self.initial_error), window=self.final_window(),
+            variant_of=name if payload else None, variant="payload" if payload else None)
+
+    def scenarios(self, names: Sequence[str] = CONTROLLERS) -> list[Scenario]:
+        """Every run of a reproduction: each controller, then the payload runs of those in
+        ROBUSTNESS_CONTROLLERS."""
+        return ([self.scenario(n) for n in names]
+                + [self.scenario(n, payload=True) for n in names
+                   if n in ROBUSTNESS_CONTROLLERS])
+
+    def experiment(self, names: Sequence[str] = CONTROLLERS) -> Experiment:
+        """How the pipeline reports a reproduction of ``names``."""
+        shown = next((v for v in reversed(NSMC_VARIANTS) if v in names), None)
+        note = (f"Figs. 8-18 show the `{shown}` run." if shown else
+                "Figs. 8-18 need an NSMC run (`nsmc` or `nsmc_recommended`); none was run.")
+        figures = (figure_group("paper") if shown else ["fig07_reference.png"]) + \
+            figure_group("compare")
+        return Experiment(
+            title=f"Reproduction of Ertugrul & Kaynak (2000), nsmc {__version__}",
+            describe=self.to_dict(), intro=intro_lines, figures=figures, primary=shown,
+            claims=PaperClaims(self), figure_note=note)
+
+
+def controller_names() -> list[str]:
+    """The paper's comparison set, then every other registered preset."""
+    return list(CONTROLLERS) + [n for n in presets() if n not in CONTROLLERS]
+
 
 def run(scenario: PaperScenario, name: str, *, payload: bool = False) -> SimulationResult:
     """Simulate controller ``name`` in ``scenario`` (with the mid-run payload if asked)."""
-    return simulate(scenario.plant(), scenario.controller(name), scenario.reference(),
-                    scenario.duration, options=scenario.options(payload),
-                    initial_error=list(scenario.initial_error), seed=scenario.seed)
+    return scenario.scenario(name, payload).simulate()
 
 
 # --- metrics ---------------------------------------------------------------------------
@@ -217,44 +257,13 @@ def _floats(a: Any) -> list[float | None]:
 
 def boundary_layer_of(scenario: PaperScenario, name: str) -> float:
     """S_b used for reaching time: the controller's own, else the paper NSMC's."""
-    default = NSMC.paper().get_params()["boundary_layer"]
-    return float(scenario.controller(name).get_params().get("boundary_layer", default))
+    return float(scenario.scenario(name).metric_context().boundary_layer)
 
 
-def controller_metrics(result: SimulationResult, scenario: PaperScenario, name: str,
-                       window: tuple[float, float] | None = None) -> dict[str, Any]:
-    """The per-joint metrics of one run over ``window`` (default: the final cycle).
-
-    Reaching time is reported only for controllers with a sliding variable and the
-    U_eq metrics only for controllers with an equivalent-control term (None otherwise).
-    """
-    from .. import metrics as mt
-
-    w = scenario.final_window() if window is None else window
-    plant = scenario.plant()
-    m = result.n_joints
-    none = [None] * m
-    out: dict[str, Any] = {"success": bool(result.success), "message": result.message}
-    out["rms_error"] = _floats(mt.rms_error(result, w))
-    out["max_abs_error"] = _floats(mt.max_abs_error(result, w))
-    out["rms_velocity_error"] = _floats(mt.rms_velocity_error(result, w))
-    out["chattering_index"] = _floats(mt.chattering_index(result, w))
-    out["hf_power_ratio"] = _floats(mt.hf_power_ratio(result, w))
-    out["control_rms"] = _floats(mt.control_rms(result, w))
-    out["control_energy"] = _floats(mt.control_energy(result, w))
-    out["saturation_fraction"] = _floats(mt.saturation_fraction(result, plant.tau_max, w))
-    if name in SLIDING_CONTROLLERS:
-        out["reaching_time"] = _floats(mt.reaching_time(result,
-                                                        boundary_layer_of(scenario, name)))
-    else:
-        out["reaching_time"] = none
-    if name in UEQ_CONTROLLERS:
-        out["ueq_relative_error"] = _floats(mt.ueq_relative_error(result, plant, w))
-        out["ueq_correlation"] = _floats(mt.ueq_correlation(result, plant, w))
-    else:
-        out["ueq_relative_error"] = none
-        out["ueq_correlation"] = none
-    return out
+def controller_metrics(result: SimulationResult, scenario: PaperScenario, name: str
+                       ) -> dict[str, Any]:
+    """The metrics of one run over the final cycle, as the pipeline reports them."""
+    return to_jsonable(scenario_metrics(scenario.scenario(name), result))
 
 
 # --- claims ----------------------------------------------------------------------------
@@ -338,8 +347,6 @@ def evaluate_claims(scenario: PaperScenario, results: dict[str, SimulationResult
     ``metrics`` is ``{name: controller_metrics(...)}`` over the final cycle. A claim whose
     runs are missing gets ``holds = None`` and says which runs it needs.
     """
-    from .. import metrics as mt
-
     claims: list[dict[str, Any]] = []
     variants = [v for v in NSMC_VARIANTS if v in results]
     for v in variants:
@@ -418,20 +425,219 @@ def evaluate_claims(scenario: PaperScenario, results: dict[str, SimulationResult
 
 
 def metrics_document(scenario: PaperScenario, results: dict[str, SimulationResult],
-                     payload_results: dict[str, SimulationResult],
-                     wall_times: dict[str, float] | None = None) -> dict[str, Any]:
-    """The ``metrics.json`` document: version, scenario, window, controllers, claims."""
-    per: dict[str, dict[str, Any]] = {}
-    for name, r in results.items():
-        per[name] = controller_metrics(r, scenario, name)
-        if wall_times and name in wall_times:
-            per[name]["wall_time_s"] = wall_times[name]
-        if name in payload_results:
-            pm = controller_metrics(payload_results[name], scenario, name)
-            pm = {k: pm[k] for k in ("success", "message", "rms_error", "max_abs_error",
-                                     "chattering_index", "control_rms",
-                                     "saturation_fraction")}
-            per[name]["payload"] = pm
-    return {"nsmc_version": __version__, "scenario": scenario.to_dict(),
-            "window": {"final": list(scenario.final_window())}, "controllers": per,
-            "claims": evaluate_claims(scenario, results, payload_results, per)}
+                     payload_results: dict[str, SimulationResult]) -> dict[str, Any]:
+    """The ``metrics.json`` document of runs made elsewhere (by controller name), as
+    :func:`nsmc.experiments.pipeline.run_experiment` writes it."""
+    names = list(results)
+    by_name = {**results, **{f"{n}_payload": r for n, r in payload_results.items()}}
+    scenarios = [scenario.scenario(n) for n in names] + [
+        scenario.scenario(n, payload=True) for n in payload_results]
+    return document(scenarios, by_name, scenario.experiment(names))
+
+
+class PaperClaims:
+    """The claims plug-in of the paper preset: C1-C6 and their report section."""
+
+    def __init__(self, scenario: PaperScenario) -> None:
+        self.scenario = scenario
+
+    def evaluate(self, doc: dict[str, Any], runs: dict[str, SimulationResult],
+                 variants: dict[str, dict[str, SimulationResult]]) -> list[dict[str, Any]]:
+        payload = {n: v["payload"] for n, v in variants.items() if "payload" in v}
+        return evaluate_claims(self.scenario, runs, payload, doc["controllers"])
+
+    def markdown(self, doc: dict[str, Any]) -> list[str]:
+        L = ["## Claims", "", "Each verdict is computed from the measured numbers below.", "",
+             *claims_list(doc["claims"]), ""]
+        failing = [claim_failure_sentence(c) for c in doc["claims"] if c["holds"] is False]
+        if failing:
+            L += ["### Where the claims fail", "", *(f"- {x}" for x in failing), ""]
+        cav = caveats(doc["claims"])
+        if cav:
+            L += ["### Caveats", "", *(f"- {x}" for x in cav), ""]
+        return L
+
+
+# --- the report's paper-specific text ----------------------------------------------------
+def intro_lines(doc: dict[str, Any]) -> list[str]:
+    """The scenario section of the reproduction's report."""
+    sc = doc["scenario"]
+    w = doc["window"]["final"]
+    wall = doc.get("wall_time_s")
+    return [
+        "## Scenario", "",
+        f"- Plant: two-link direct-drive arm (IMI class), p1..p3 = "
+        f"{num([sc['plant']['p1'], sc['plant']['p2'], sc['plant']['p3']])} kg m^2, "
+        f"viscous friction {num(sc['plant']['viscous'])} N m s, Coulomb "
+        f"{num(sc['plant']['coulomb'])} N m, torque limits {num(sc['plant']['tau_max'])}"
+        f" N m.",
+        f"- Reference: the paper-style point-to-point cycle (period {num(sc['period'])} s);"
+        f" initial error {num(sc['initial_error'])} rad.",
+        f"- Sampled data: Ts = {num(sc['Ts'])} s, torque held over {sc['substeps']} RK4 "
+        f"substeps.",
+        f"- {duration_sentence(sc)} Metrics over the final cycle "
+        f"[{num(w[0])}, {num(w[1])}) s.",
+        f"- Model-based controllers use the nominal arm scaled by "
+        f"{num(sc['nominal_scale'])} (1 = exact model). Robustness runs add "
+        f"{num(sc['payload_mass'])} kg at the tip at t = {num(sc['change_time'])} s.",
+        f"- Seed {sc['seed']}." + (f" Wall time of the whole reproduction: {wall:.1f} s."
+                                   if wall is not None else ""),
+        *preset_difference(sc),
+        "- Chattering index: total variation of the applied torque per second; HF power "
+        "ratio: share of the torque's power above 50 Hz; reaching time: first time from "
+        "which |S| stays within S_b for 0.1 s; U_eq corr. / rel. error: the controller's "
+        "U_eq against the true equivalent control along its surface (15).",
+    ]
+
+
+def duration_sentence(sc: dict[str, Any]) -> str:
+    d, cycles = sc["duration"], sc["duration"] / sc["period"]
+    head = f"Duration {num(d)} s ({num(cycles)} reference cycles)"
+    if d == DEFAULT_DURATION:
+        return f"{head}, the default, chosen to let NN1 converge."
+    if d < DEFAULT_DURATION:
+        return (f"{head}: shorter than the default {num(DEFAULT_DURATION)} s, which is "
+                f"chosen to let NN1 converge; the verdicts of this run describe an NN1 "
+                f"that is still learning.")
+    return f"{head} (the default {num(DEFAULT_DURATION)} s is chosen to let NN1 converge)."
+
+
+def preset_difference(sc: dict[str, Any]) -> list[str]:
+    """How ``nsmc_recommended`` differs from the faithful ``nsmc`` (hyperparameters)."""
+    cs = sc.get("controllers", {})
+    if "nsmc" not in cs or "nsmc_recommended" not in cs:
+        return []
+    a, b = cs["nsmc"]["params"], cs["nsmc_recommended"]["params"]
+    diff = [f"{k} = {num(b[k])} (faithful: {num(a.get(k))})" for k in b
+            if a.get(k) != b[k]]
+    if not diff:
+        return ["- `nsmc_recommended` has the same hyperparameters as the faithful `nsmc`."]
+    return ["- `nsmc_recommended` differs from the faithful `nsmc` in: " + "; ".join(diff)
+            + "."]
+
+
+def claim_failure_sentence(c: dict[str, Any]) -> str:
+    """A plain statement of what was measured where a claim fails."""
+    m = c["measured"]
+    who = f"`{c.get('controller', 'nsmc')}`"
+    cid = c["id"]
+    if cid == "C1":
+        return (f"{who} does not eliminate chattering by this measure: its chattering index "
+                f"is {num(m['ratio'])} of the sign SMC's (base, elbow), above the 1% "
+                f"threshold.")
+    if cid == "C2":
+        return (f"{who} does not improve on the model-free SMC here: its final-cycle RMS "
+                f"error is {num(m['ratio'])} times the model-free SMC's.")
+    if cid == "C3":
+        return f"{who} uses a model: {claim_numbers(m)}."
+    if cid == "C4":
+        return (f"NN1 of {who} has not learned the equivalent control by the final cycle: "
+                f"correlation {num(m['ueq_correlation'])}, relative error "
+                f"{num(m['ueq_relative_error'])} (needed >= 0.9 and <= 0.3).")
+    if cid == "C5":
+        return (f"The adaptation of {who} over the first cycle does not follow Figs. 13-16: "
+                f"K11 increments outside/inside the boundary layer "
+                f"{num(m['K11_increment_outside'])} / {num(m['K11_increment_inside'])} N m "
+                f"(expected + / -), slope1 increments "
+                f"{num(m['slope1_increment_outside'])} / "
+                f"{num(m['slope1_increment_inside'])} 1/s (expected - / +).")
+    if cid == "C6":
+        r, r_mf = m["ratio"], m["smc_model_free_ratio"]
+        within = all(x is not None and x <= m["max_ratio"] for x in r)
+        less = all(a is not None and b is not None and a < b for a, b in zip(r, r_mf,
+                                                                             strict=True))
+        why = []
+        if not within:
+            why.append(f"the error grows beyond {num(m['max_ratio'])}x")
+        if not less:
+            why.append("it does not degrade less than the model-free SMC on every joint")
+        reason = " and ".join(why) or "a run failed"
+        return (f"{who} is not shown robust to the payload ({reason}): RMS error with "
+                f"payload / nominal = {num(r)} against the model-free SMC's {num(r_mf)}.")
+    return f"{who} fails {cid}: {claim_numbers(m)}."
+
+
+def caveats(claims: Sequence[dict[str, Any]]) -> list[str]:
+    """Claims that hold only in a weak sense, stated with their numbers."""
+    by = {(c["id"], c.get("controller")): c for c in claims}
+    out = []
+    for (cid, who), c in by.items():
+        c2 = by.get(("C2", who))
+        if cid == "C6" and c["holds"] and c2 is not None and c2["holds"] is False:
+            out.append(f"C6 holds for `{who}` only relative to its own nominal error, which "
+                       f"is already {num(c2['measured']['ratio'])} times the model-free "
+                       f"SMC's (C2).")
+        if cid in ("C2", "C4") and c["holds"] and c.get("meets_target") is False:
+            out.append(f"{cid} holds for `{who}` at its threshold but not at the paper's "
+                       f"target (see the measured numbers above).")
+    return out
+
+
+# --- the paper's figures (Figs. 7-18), drawn from the shown NSMC run ----------------------
+def _label(ctx: FigureContext) -> str:
+    return f"NSMC ({ctx.primary})"
+
+
+def _boundary_layer(r: SimulationResult) -> float:
+    return float(r.params.get("controller", {}).get("params", {}).get(
+        "boundary_layer", mt.DEFAULT_BOUNDARY_LAYER))
+
+
+def _paper_figure(name: str, caption: str) -> Any:
+    return register_figure(name, caption, groups=("paper",))
+
+
+@_paper_figure("fig07_reference.png", "Fig. 7: reference joint positions and velocities.")
+def _fig07(ctx: FigureContext) -> Any:
+    r = ctx.main
+    duration = float(r.t[-1] + r.Ts) if r is not None and r.t.size else ctx.final[1]
+    Ts = r.Ts if r is not None else 0.002
+    names = r.joint_names if r is not None else None
+    return plots.fig_reference(ctx.reference, duration, Ts, names)
+
+
+def _with_main(fn: Any) -> Any:
+    def make(ctx: FigureContext) -> Any:
+        r = ctx.main
+        return None if r is None or not r.t.size else fn(ctx, r)
+    return make
+
+
+_paper_figure("fig08_errors.png", "Fig. 8: angular errors e = q_d - q; lower panel zoomed on "
+              "the final cycle.")(_with_main(lambda c, r: plots.fig_errors(r, _label(c),
+                                                                          c.final)))
+_paper_figure("fig09_phase_base.png", "Fig. 9: phase plane (e1, e1') of the base joint; "
+              "right panel the final cycle; dotted: the sliding line with the final G.")(
+    _with_main(lambda c, r: plots.fig_phase(r, 0, _label(c), c.final,
+                                            r.diagnostics["G"][-1])))
+_paper_figure("fig10_phase_elbow.png", "Fig. 10: phase plane (e2, e2') of the elbow joint.")(
+    _with_main(lambda c, r: plots.fig_phase(r, 1, _label(c), c.final,
+                                            r.diagnostics["G"][-1])))
+_paper_figure("fig11_G_lambda.png", "Fig. 11: adapted position slopes G11, G22; lower panel "
+              "the first cycle.")(_with_main(lambda c, r: plots.fig_gains(
+                  r, "G", [(0, 0), (1, 1)], 11, "position slopes G11, G22", "1/s",
+                  _label(c), c.initial)))
+_paper_figure("fig12_G_velocity.png", "Fig. 12: adapted velocity coefficients G13, G24.")(
+    _with_main(lambda c, r: plots.fig_gains(r, "G", [(0, 2), (1, 3)], 12,
+                                            "velocity coefficients G13, G24",
+                                            "dimensionless", _label(c), c.initial)))
+_paper_figure("fig13_K_diagonal.png", "Fig. 13: adapted diagonal gains K11, K22.")(
+    _with_main(lambda c, r: plots.fig_gains(r, "K", [(0, 0), (1, 1)], 13,
+                                            "diagonal gains K11, K22", "N m", _label(c),
+                                            c.initial)))
+_paper_figure("fig14_K_offdiagonal.png", "Fig. 14: adapted off-diagonal gains K12, K21.")(
+    _with_main(lambda c, r: plots.fig_gains(r, "K", [(0, 1), (1, 0)], 14,
+                                            "off-diagonal gains K12, K21", "N m",
+                                            _label(c), c.initial)))
+_paper_figure("fig15_slope_S_e.png", "Fig. 15: slope1 = G11/G13, S1 and e1 at the start, "
+              "each shifted/scaled to [-1, 1] for clarity (scale factors in the legend); "
+              "grey: |S1| < S_b.")(_with_main(lambda c, r: plots.fig_slope_S_e(
+                  r, _label(c), c.initial, _boundary_layer(r))))
+_paper_figure("fig16_K11_S1.png", "Fig. 16: K11 and S1 at the start; grey: |S1| < S_b.")(
+    _with_main(lambda c, r: plots.fig_K11_S1(r, _label(c), c.initial, _boundary_layer(r))))
+_paper_figure("fig17_control.png", "Fig. 17: applied control torques; lower panel the final "
+              "cycle.")(_with_main(lambda c, r: plots.fig_control(r, _label(c), c.final)))
+_paper_figure("fig18_equivalent_control.png", "Fig. 18: NN1's estimate U_eq_hat "
+              "(solid/dashed) with the true equivalent control along the surface (light, "
+              "dashed) for comparison.")(_with_main(lambda c, r: plots.fig_equivalent_control(
+                  r, _label(c), c.final, mt.true_equivalent_control(r, c.plant))))

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,14 +18,12 @@ from ..errors import ConfigError
 from .paper import (
     CONTROLLERS,
     DEFAULT_DURATION,
-    NSMC_VARIANTS,
     QUICK_DURATION,
     ROBUSTNESS_CONTROLLERS,
     PaperScenario,
-    boundary_layer_of,
-    metrics_document,
-    run,
+    controller_names,
 )
+from .pipeline import run_experiment
 
 DEFAULT_OUT = Path("results") / "paper"
 
@@ -44,8 +40,8 @@ def reproduce(out_dir: str | Path, scenario: PaperScenario,
     scenario : PaperScenario
         The experiment.
     controllers : sequence of str
-        Names from :data:`nsmc.experiments.paper.CONTROLLERS`; those in
-        ``ROBUSTNESS_CONTROLLERS`` are also run with the mid-run payload.
+        Names from :data:`nsmc.experiments.paper.CONTROLLERS` or any registered preset;
+        those in ``ROBUSTNESS_CONTROLLERS`` are also run with the mid-run payload.
     progress : bool
         Show a progress bar on stderr.
 
@@ -55,75 +51,19 @@ def reproduce(out_dir: str | Path, scenario: PaperScenario,
         The metrics document (as written to ``metrics.json``), with ``"files"``: the
         paths written, and ``"wall_time_s"``.
     """
-    from tqdm import tqdm
-
-    from .. import metrics as mt
-    from .. import plots
-    from ..report import atomic_write_text, metrics_csv, metrics_json, report_markdown
-
-    t_start = time.perf_counter()
-    out = Path(out_dir)
-    runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    jobs = [(n, False) for n in controllers]
-    jobs += [(n, True) for n in controllers if n in ROBUSTNESS_CONTROLLERS]
-    results: dict[str, Any] = {}
-    payload: dict[str, Any] = {}
-    wall: dict[str, float] = {}
-    files: list[Path] = []
-    with tqdm(jobs, desc="reproduce", unit="run", disable=not progress, file=sys.stderr,
-              leave=False) as bar:
-        for name, with_payload in bar:
-            bar.set_postfix_str(name + (" + payload" if with_payload else ""))
-            t0 = time.perf_counter()
-            r = run(scenario, name, payload=with_payload)
-            if with_payload:
-                payload[name] = r
-                path = r.save(runs_dir / f"{name}_payload.npz")
-            else:
-                wall[name] = time.perf_counter() - t0
-                results[name] = r
-                path = r.save(runs_dir / f"{name}.npz")
-            files.append(path)
-
-    doc = metrics_document(scenario, results, payload, wall)
-    files.append(atomic_write_text(out / "metrics.json", metrics_json(doc)))
-    files.append(atomic_write_text(out / "metrics.csv", metrics_csv(doc)))
-
-    final, initial = scenario.final_window(), scenario.initial_window()
-    shown = next((v for v in reversed(NSMC_VARIANTS) if v in results), None)
-    figs: dict[str, Path] = {}
-    if shown is not None:
-        r = results[shown]
-        figs.update(plots.paper_figures(
-            r, f"NSMC ({shown})", out, reference=scenario.reference(), final=final,
-            initial=initial, boundary_layer=boundary_layer_of(scenario, shown),
-            true_ueq=mt.true_equivalent_control(r, scenario.plant())))
-    else:
-        figs["fig07_reference.png"] = plots.save_figure(
-            plots.fig_reference(scenario.reference(), scenario.duration, scenario.Ts),
-            out / "fig07_reference.png")
-    curves = {n: mt.cycle_rms_error(r, scenario.period) for n, r in results.items()}
-    figs.update(plots.comparison_figures(results, out, initial=initial, final=final,
-                                         curves=curves, period=scenario.period))
-    files += list(figs.values())
-
-    wall_time = time.perf_counter() - t_start
-    files.append(atomic_write_text(out / "report.md", report_markdown(
-        doc, list(figs), wall_time, shown)))
-    doc["files"] = [str(p) for p in files]
-    doc["wall_time_s"] = wall_time
-    return doc
+    return run_experiment(scenario.scenarios(controllers), out_dir,
+                          scenario.experiment(controllers), progress=progress)
 
 
 # --- command line ------------------------------------------------------------------------
 def parse_controllers(value: str | None) -> list[str]:
-    """Controller names from ``a,b,...`` (None: all), validated, order kept."""
+    """Controller names from ``a,b,...`` (None: the paper's set), validated, order kept."""
     if value is None:
         return list(CONTROLLERS)
     names = [s.strip() for s in value.split(",")]
-    allowed = f"comma-separated names from: {', '.join(CONTROLLERS)}"
-    if not names or any(n not in CONTROLLERS for n in names):
+    known = controller_names()
+    allowed = f"comma-separated names from: {', '.join(known)}"
+    if not names or any(n not in known for n in names):
         raise ConfigError("--controllers", value, allowed)
     return list(dict.fromkeys(names))
 
@@ -180,9 +120,9 @@ def register(subparsers: Any) -> None:
                    help="seed of the controllers' initial learned state (NN1 weights); "
                         "default 0")
     p.add_argument("--controllers", metavar="A,B,...", default=None,
-                   help=f"comma-separated controllers to run (default: all): "
-                        f"{', '.join(CONTROLLERS)}; claims whose runs are missing are "
-                        f"reported as not evaluated")
+                   help=f"comma-separated controllers to run (default: the paper's set "
+                        f"{', '.join(CONTROLLERS)}; any registered preset may be named); "
+                        f"claims whose runs are missing are reported as not evaluated")
     p.add_argument("--quick", action="store_true",
                    help=f"short run ({QUICK_DURATION:g} s simulated) for a smoke test; "
                         f"--duration overrides its length")

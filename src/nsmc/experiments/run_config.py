@@ -14,100 +14,57 @@ or option (one line on stderr naming the field).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .. import __version__, metrics, plots
 from ..errors import ConfigError
-from ..io import to_jsonable as _jsonable
-from ..report import atomic_write_text, json_safe, metrics_csv
-from ..sim import simulate
+from ..figures import figure_group
 from ..trajectories import final_cycle
-from .config import Scenario, load_config
+from .config import load_config
+from .pipeline import Experiment, Scenario, run_experiment
 
 
 def final_window(sc: Scenario, t_end: float) -> tuple[float, float]:
     """The last full reference period if the reference repeats, else the last 20 %, s
     (:func:`nsmc.trajectories.final_cycle`)."""
-    return final_cycle(float(getattr(sc.reference, "period", float("inf"))), t_end)
+    return final_cycle(sc.period, t_end)
+
+
+def _intro(sc: Scenario, label: str) -> Any:
+    def lines(doc: dict[str, Any]) -> list[str]:
+        e = doc["controllers"][label]
+        wall = float(e.get("wall_time_s") or 0.0)
+        span = (f"{sc.duration:g} s simulated in {wall:.2f} s wall "
+                f"({sc.duration / wall if wall > 0 else float('inf'):.1f}x real time)"
+                if e["success"] else
+                f"stopped after {e.get('simulated_s', 0.0):g} of {sc.duration:g} s "
+                f"({wall:.2f} s wall)")
+        out = [f"Plant `{type(sc.plant).__name__}` ({sc.plant.n_joints} joints), controller "
+               f"`{label}`, {span}.", "",
+               f"Outcome: {'success' if e['success'] else 'FAILED: ' + e['message']}."]
+        if not any(isinstance(v, int | float) for v in e.get("rms_error") or []):
+            w = doc["window"]["final"]
+            out += ["", f"No metrics: the run stopped before the end of the final window "
+                        f"{w[0]:g}-{w[1]:g} s."]
+        return out
+    return lines
 
 
 def run_scenario(sc: Scenario, out_dir: str | Path, progress: bool = True) -> dict[str, Any]:
-    """Simulate the scenario and write metrics, report, figures and the run."""
-    out = Path(out_dir)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    r = simulate(sc.plant, sc.controller, sc.reference, sc.duration, options=sc.options,
-                 initial_error=sc.initial_error, seed=sc.seed, progress=progress)
-    wall = time.perf_counter() - t_start
-    r.save(out / "runs" / f"{sc.name}.npz")
-    window = final_window(sc, sc.duration)
-    name = str(sc.config.get("controller", {}).get("kind", sc.controller.name))
-    entry: dict[str, Any] = {"success": r.success, "message": r.message,
-                             "rms_error": [None] * r.n_joints}
-    if r.t.size and r.t[-1] >= window[0]:
-        has_S = bool(np.any(r.diagnostics["S"]))
-        entry.update(metrics.summary(
-            r, tau_max=np.asarray(sc.plant.tau_max, float),
-            boundary_layer=float(sc.controller.get_params().get("boundary_layer", 0.5)),
-            plant=sc.plant if np.any(r.diagnostics["U_eq"]) else None, window=window))
-        if not has_S:
-            entry["reaching_time"] = [None] * r.n_joints
-    # simulated time: the whole duration, or up to where a failed run stopped
-    simulated = sc.duration if r.success else (float(r.t[-1] - r.t[0]) if r.t.size else 0.0)
-    entry["simulated_s"] = simulated
-    entry["wall_time_s"] = wall
-    entry["realtime_factor"] = simulated / wall if wall > 0 else None
-    doc = {"nsmc_version": __version__,
-           "scenario": _jsonable({**sc.config, "name": sc.name, "plant_description":
-                                  r.params.get("plant"), "duration": sc.duration}),
-           "window": {"final": list(window)}, "controllers": {name: entry}, "claims": []}
-    doc = json_safe(doc)
-    atomic_write_text(out / "metrics.json", json.dumps(doc, indent=2))
-    atomic_write_text(out / "metrics.csv", metrics_csv(doc))
-    figures = plots.scenario_figures(r, out, title=f"{sc.name}: {name}", final=window)
-    atomic_write_text(out / "report.md", _report(sc, name, doc, figures, wall))
-    return doc
+    """Simulate the scenario and write metrics, report, figures and the run
+    (``runs/<name>.npz``), through the experiment pipeline."""
+    label = sc.key
+    describe = {**sc.config, "name": sc.name, "duration": sc.duration,
+                "plant_description": _describe(sc.plant)}
+    experiment = Experiment(title=sc.name, describe=describe, intro=_intro(sc, label),
+                            figures=figure_group("run"), primary=label)
+    return run_experiment([sc], out_dir, experiment, progress=progress)
 
 
-def _report(sc: Scenario, name: str, doc: dict[str, Any], figures: list[str],
-            wall: float) -> str:
-    e = doc["controllers"][name]
-    w = doc["window"]["final"]
-    simulated = e.get("simulated_s", sc.duration)
-    span = (f"{sc.duration:g} s simulated in {wall:.2f} s wall "
-            f"({sc.duration / wall if wall > 0 else float('inf'):.1f}x real time)"
-            if e["success"] else
-            f"stopped after {simulated:g} of {sc.duration:g} s ({wall:.2f} s wall)")
-    lines = [f"# {sc.name}", "",
-             f"Plant `{type(sc.plant).__name__}` ({sc.plant.n_joints} joints), controller "
-             f"`{name}`, {span}.", "",
-             f"Outcome: {'success' if e['success'] else 'FAILED: ' + e['message']}.", ""]
-    if not any(isinstance(v, int | float) for v in e.get("rms_error") or []):
-        lines += [f"No metrics: the run stopped before the final window {w[0]:g}-{w[1]:g} s.",
-                  ""]
-        lines += [f"![{f}]({f})" for f in figures]
-        return "\n".join(lines) + "\n"
-    lines += [f"Metrics over the final window {w[0]:g}-{w[1]:g} s, per joint:", "",
-              "| metric | " + " | ".join(f"joint {j + 1}" for j in range(sc.plant.n_joints))
-              + " |",
-              "|---|" + "---|" * sc.plant.n_joints]
-    for key in ("rms_error", "max_abs_error", "rms_velocity_error", "chattering_index",
-                "hf_power_ratio", "control_rms", "saturation_fraction", "reaching_time",
-                "ueq_relative_error", "ueq_correlation"):
-        vals = e.get(key)
-        if vals is None:
-            continue
-        cells = ["-" if v is None else f"{v:.4g}" for v in vals]
-        lines.append(f"| {key} | " + " | ".join(cells) + " |")
-    lines += ["", "Units: rad, rad/s, N m/s (chattering), N m, s.", ""]
-    lines += [f"![{f}]({f})" for f in figures]
-    return "\n".join(lines) + "\n"
+def _describe(plant: Any) -> Any:
+    describe = getattr(plant, "describe", None)
+    return describe() if callable(describe) else type(plant).__name__
 
 
 def register(sub: Any) -> None:

@@ -32,10 +32,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..errors import ConfigError
-from ..report import atomic_write_text, json_safe
+from ..io import atomic_write_text, to_jsonable, write_json
+from ..metrics import metric_names
 
 SCHEDULERS = ("processes", "threads", "synchronous")
 
@@ -79,25 +78,16 @@ def point_id(config: dict[str, Any]) -> str:
 
 def run_point(config: dict[str, Any], base: str, out_file: str) -> dict[str, Any]:
     """Simulate one point and write its metrics to ``out_file`` (atomically)."""
-    from .. import metrics
-    from ..sim import simulate
     from .config import scenario_from_dict
-    from .run_config import final_window
+    from .pipeline import scenario_metrics
 
     sc = scenario_from_dict(copy.deepcopy(config), base=Path(base))
     t = time.perf_counter()
-    r = simulate(sc.plant, sc.controller, sc.reference, sc.duration, options=sc.options,
-                 initial_error=sc.initial_error, seed=sc.seed)
-    window = final_window(sc, sc.duration)
-    row: dict[str, Any] = {"success": r.success, "message": r.message,
-                           "wall_s": time.perf_counter() - t, "window": list(window)}
-    if r.t.size and r.t[-1] >= window[0]:
-        row.update(metrics.summary(
-            r, tau_max=np.asarray(sc.plant.tau_max, float),
-            boundary_layer=float(sc.controller.get_params().get("boundary_layer", 0.5)),
-            window=window))
-    doc = json_safe({"config": config, **row})
-    atomic_write_text(out_file, json.dumps(doc, indent=1))
+    r = sc.simulate()
+    row = scenario_metrics(sc, r)
+    row.update(wall_s=time.perf_counter() - t, window=list(sc.final_window()))
+    doc = to_jsonable({"config": config, **row})
+    write_json(out_file, doc, indent=1)
     return doc
 
 
@@ -171,7 +161,7 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
         rows.append({"id": p["id"], "point": p["point"],
                      **{k: v for k, v in doc.items() if k != "config"}})
     result = {"n_points": len(points), "n_run_now": len(todo), "points": rows}
-    atomic_write_text(out / "sweep.json", json.dumps(json_safe(result), indent=1))
+    write_json(out / "sweep.json", result, indent=1)
     atomic_write_text(out / "sweep.csv", _csv(rows, list(points[0]["point"])))
     return result
 
@@ -179,8 +169,7 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
 def _csv(rows: list[dict[str, Any]], keys: list[str]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    metric_keys = ["rms_error", "max_abs_error", "chattering_index", "control_rms",
-                   "saturation_fraction"]
+    metric_keys = metric_names()
     w.writerow(["id", *keys, "joint", "success", *metric_keys])
     for r in rows:
         m = len(r.get("rms_error") or [None])
