@@ -16,3 +16,36 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+# --- the controllers every conformance test runs over -------------------------------------
+def controller_cases():
+    """name -> factory of a fresh controller: every registered preset built for the paper
+    arm by its own rule (configs, reproduce and sweeps build them the same way), plus
+    variants that exercise other code paths (switching functions, an inexact nominal
+    model, three joints)."""
+    from nsmc.controllers import NSMC, SMC, ComputedTorque, build_controller, presets
+    from nsmc.plants import TwoLinkArm
+
+    arm = TwoLinkArm.paper()
+    cases = {name: (lambda name=name: build_controller(name, arm, 0.002))
+             for name in presets()}
+    cases.update({
+        "nsmc_rate": lambda: NSMC.paper(nn2_increments="rate"),
+        "nsmc_3_joints": lambda: NSMC.for_joints(3, U_max=[300.0, 150.0, 50.0],
+                                                 nn2_increments="rate"),
+        "smc_sign": lambda: SMC(nominal=arm, switching="sign"),
+        "smc_sat": lambda: SMC(nominal=arm, switching="sat"),
+        "computed_torque_mismatch": lambda: ComputedTorque(nominal=arm.scaled(0.9)),
+    })
+    return cases
+
+
+def pytest_generate_tests(metafunc):
+    """A test asking for ``controller_case`` runs once per entry of controller_cases();
+    ``two_link_controller_case`` only over the two-joint ones."""
+    for arg, keep in (("controller_case", lambda c: True),
+                      ("two_link_controller_case", lambda c: int(c().n_joints) == 2)):
+        if arg in metafunc.fixturenames:
+            cases = {n: f for n, f in controller_cases().items() if keep(f)}
+            metafunc.parametrize(arg, list(cases.values()), ids=list(cases))

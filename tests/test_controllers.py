@@ -14,6 +14,7 @@ import pytest
 from scipy.linalg import expm
 
 from nsmc.controllers import NSMC, PD, SMC, ComputedTorque, check_controller
+from nsmc.controllers.checks import controller_checks
 from nsmc.errors import ConfigError
 from nsmc.plants import TwoLinkArm
 from nsmc.sim import SimOptions, simulate
@@ -236,24 +237,15 @@ def test_save_load_continues_exactly_at_paper_sample_time(tmp_path):
 # --------------------------------------------------------------------------------------
 # The interface: check_controller over every controller; NSMC needs no model
 # --------------------------------------------------------------------------------------
-CONTROLLERS = {
-    "nsmc_paper": lambda: NSMC.paper(),
-    "nsmc_recommended": lambda: NSMC.recommended(),
-    "nsmc_model_free": lambda: NSMC.model_free(),
-    "nsmc_3_joints": lambda: NSMC.for_joints(3, U_max=[50, 50, 20]),
-    "pd": lambda: PD(),
-    "computed_torque": lambda: ComputedTorque(nominal=TwoLinkArm()),
-    "smc_sign": lambda: SMC(nominal=ARM, switching="sign"),
-    "smc_sat": lambda: SMC(nominal=ARM, switching="sat"),
-    "smc_sigmoid": lambda: SMC(nominal=ARM, switching="sigmoid"),
-}
+def test_check_controller(controller_case):
+    check_controller(controller_case())
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_check_controller(name):
-    ctrl = CONTROLLERS[name]()
-    check_controller(ctrl)
-    check_controller(ctrl, seed=3)
+@pytest.mark.parametrize("check", [c for _, c in controller_checks()],
+                         ids=[n for n, _ in controller_checks()])
+def test_conformance(controller_case, check):
+    """Each named check on each controller, so a failure says which property broke."""
+    check(controller_case())
 
 
 def test_for_joints_builds_a_3_joint_controller():

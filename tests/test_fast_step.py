@@ -11,28 +11,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nsmc.controllers import NSMC, PD, SMC, ComputedTorque, check_controller
+from nsmc.controllers import NSMC, PD
 from nsmc.controllers.registry import spec_of
-from nsmc.plants import TwoLinkArm
 from nsmc.reference import NSMCReference
 
-
-def _controllers():
-    nominal = TwoLinkArm.paper().scaled(0.9)
-    return {
-        "nsmc_paper": NSMC.paper(),
-        "nsmc_rate": NSMC.paper(nn2_increments="rate"),
-        "nsmc_recommended": NSMC.recommended(),
-        "nsmc_model_free": NSMC.model_free(),
-        "nsmc_3_joints": NSMC.for_joints(3, U_max=[300.0, 150.0, 50.0],
-                                         nn2_increments="rate"),
-        "pd": PD(),
-        "smc": SMC(nominal=nominal, switching="sigmoid"),
-        "computed_torque": ComputedTorque(nominal=nominal),
-    }
-
-
-CONTROLLERS = _controllers()
+CONTROLLERS = {  # shared by the strided/integer-input tests (the full set: conftest.py)
+    "nsmc_rate": NSMC.paper(nn2_increments="rate"),
+    "pd": PD(),
+}
 
 
 def _inputs(m: int, n_steps: int, seed: int = 1) -> np.ndarray:
@@ -43,9 +29,8 @@ def _inputs(m: int, n_steps: int, seed: int = 1) -> np.ndarray:
     return x
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_step_equals_generic_kernel_bit_for_bit(name):
-    ctrl = CONTROLLERS[name]
+def test_step_equals_generic_kernel_bit_for_bit(controller_case):
+    ctrl = controller_case()
     m = int(ctrl.n_joints)
     ctrl.reset(7)
     p, s = ctrl.params_.copy(), ctrl.state_.copy()
@@ -65,9 +50,8 @@ def test_step_equals_generic_kernel_bit_for_bit(name):
     assert np.abs(tau_k).max() > 0.0
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_step_returns_its_own_buffer_every_call(name):
-    ctrl = CONTROLLERS[name]
+def test_step_returns_its_own_buffer_every_call(controller_case):
+    ctrl = controller_case()
     m = int(ctrl.n_joints)
     ctrl.reset(0)
     buffer = ctrl._tau
@@ -81,11 +65,6 @@ def test_step_returns_its_own_buffer_every_call(name):
             assert tau is previous
         previous = tau
     assert len(ids) == 1, "step allocated a new output array per call"
-
-
-@pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_check_controller_passes(name):
-    check_controller(CONTROLLERS[name])
 
 
 @pytest.mark.parametrize("name", ["nsmc_rate", "pd"])

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from nsmc.controllers import NSMC, PD, SMC, ComputedTorque, Controller
+from nsmc.controllers import NSMC, PD, SMC, Controller
 from nsmc.errors import ConfigError
 from nsmc.plants import PlantBase, TwoLinkArm
 from nsmc.sim import SimOptions, SimulationResult, simulate, simulate_batch
@@ -300,14 +300,10 @@ def test_non_finite_builtin_controller_output_is_reported(engine):
 
 
 # --- engines -------------------------------------------------------------------------
-CONTROLLERS = {
+CONTROLLERS = {  # the few the option-heavy tests run (the full set: conftest.py)
     "pd": lambda: PD(),
-    "computed_torque": lambda: ComputedTorque(nominal=ARM.scaled(0.9)),
-    "smc_sat": lambda: SMC(nominal=ARM, switching="sat"),
     "smc_sigmoid": lambda: SMC(nominal=ARM, switching="sigmoid"),
     "nsmc_paper": lambda: NSMC.paper(),
-    "nsmc_model_free": lambda: NSMC.model_free(),
-    "nsmc_recommended": lambda: NSMC.recommended(),
 }
 RECORDED = ("q", "dq", "u", "q_meas", "dq_meas")
 
@@ -321,10 +317,10 @@ def _assert_same_run(a, b):
     assert (a.success, a.message) == (b.success, b.message)
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
-def test_compiled_and_python_engines_agree_bit_for_bit(name):
-    rc = _run(controller=CONTROLLERS[name](), duration=1.5, engine="compiled")
-    rp = _run(controller=CONTROLLERS[name](), duration=1.5, engine="python")
+def test_compiled_and_python_engines_agree_bit_for_bit(two_link_controller_case):
+    make = two_link_controller_case
+    rc = _run(controller=make(), duration=1.5, engine="compiled")
+    rp = _run(controller=make(), duration=1.5, engine="python")
     assert rc.params["engine"] == "compiled" and rp.params["engine"] == "python"
     assert rc.success
     _assert_same_run(rc, rp)

@@ -32,7 +32,8 @@ DEFAULT_BOUNDARY_LAYER = 0.5
 
 __all__ = [
     "DEFAULT_BOUNDARY_LAYER", "METRICS", "Metric", "MetricContext", "SIGNALS",
-    "chattering_index", "evaluate", "metric_names", "register_metric", "control_energy",
+    "chattering_index", "evaluate", "metric_names", "register_metric", "window_slice",
+    "control_energy",
     "control_rms",
     "cycle_rms_error", "hf_power_ratio", "max_abs_error", "reaching_time", "rms_error",
     "rms_velocity_error", "saturation_fraction", "summary", "true_equivalent_control",
@@ -60,8 +61,9 @@ def _sample_time(result: SimulationResult) -> float:
     return Ts
 
 
-def _window_slice(result: SimulationResult, window: Window) -> slice:
-    """Indices of the samples with t0 <= t < t1 (t is increasing)."""
+def window_slice(result: SimulationResult, window: Window) -> slice:
+    """Indices of the samples with t0 <= t < t1 (t is increasing; None: every sample),
+    ConfigError for a window without samples. A new metric selects its samples with it."""
     N = _check_result(result)
     if window is None:
         return slice(0, N)
@@ -137,7 +139,7 @@ def rms_error(result: SimulationResult, window: Window = None) -> FloatArray:
     ndarray (m,)
         RMS of e = q_d - q, rad.
     """
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     return _rms(result.q_d[sl] - result.q[sl])
 
 
@@ -156,7 +158,7 @@ def max_abs_error(result: SimulationResult, window: Window = None) -> FloatArray
     ndarray (m,)
         max |e|, rad.
     """
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     return np.max(np.abs(result.q_d[sl] - result.q[sl]), axis=0)
 
 
@@ -175,7 +177,7 @@ def rms_velocity_error(result: SimulationResult, window: Window = None) -> Float
     ndarray (m,)
         RMS of e' = q_d' - q', rad/s.
     """
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     return _rms(result.dq_d[sl] - result.dq[sl])
 
 
@@ -249,7 +251,7 @@ def chattering_index(result: SimulationResult, window: Window = None,
     ndarray (m,)
         Total variation per second, N m/s.
     """
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     u = _signal(result, signal)
     Ts = _sample_time(result)
     start = max(sl.start - 1, 0)
@@ -294,7 +296,7 @@ def hf_power_ratio(result: SimulationResult, window: Window = None, cutoff: floa
         Power share above the cutoff (dimensionless); NaN for a joint whose torque is
         constant over the window (no power to share).
     """
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     u = _signal(result, signal)[sl]
     Ts = _sample_time(result)
     fc = _number("cutoff", cutoff, "a frequency > 0, Hz", 0.0, strict=True)
@@ -331,7 +333,7 @@ def control_rms(result: SimulationResult, window: Window = None) -> FloatArray:
     ndarray (m,)
         RMS torque, N m.
     """
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     return _rms(np.asarray(result.u[sl], dtype=float))
 
 
@@ -350,7 +352,7 @@ def control_energy(result: SimulationResult, window: Window = None) -> FloatArra
     ndarray (m,)
         Control energy, N^2 m^2 s.
     """
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     Ts = _sample_time(result)
     return np.sum(np.square(np.asarray(result.u[sl], dtype=float)), axis=0) * Ts
 
@@ -375,7 +377,7 @@ def saturation_fraction(result: SimulationResult, tau_max: ArrayLike, window: Wi
     ndarray (m,)
         Fraction of samples in [0, 1].
     """
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     lim = _per_joint("tau_max", tau_max, result.n_joints)
     tol_ = _number("tol", tol, "a number >= 0, N m", 0.0, strict=False)
     u = np.abs(np.asarray(result.u[sl], dtype=float))
@@ -504,7 +506,7 @@ def true_equivalent_control(result: SimulationResult, plant: Any) -> FloatArray:
 
 def _ueq_pair(result: SimulationResult, plant: Any,
               window: Window) -> tuple[FloatArray, FloatArray]:
-    sl = _window_slice(result, window)
+    sl = window_slice(result, window)
     U_hat = result.diagnostics.get("U_eq")
     if U_hat is None or np.asarray(U_hat).shape != result.q.shape:
         raise ConfigError("result.diagnostics", sorted(result.diagnostics),

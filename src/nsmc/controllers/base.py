@@ -115,7 +115,7 @@ class Controller(ABC):
 
     # --- hyperparameters (scikit-learn semantics) -------------------------------------
     @classmethod
-    def _param_names(cls) -> list[str]:
+    def param_names(cls) -> list[str]:
         sig = inspect.signature(cls.__init__)
         return [p.name for p in sig.parameters.values()
                 if p.name != "self" and p.kind == p.KEYWORD_ONLY]
@@ -123,12 +123,12 @@ class Controller(ABC):
     def get_params(self) -> dict[str, Any]:
         """The hyperparameters as they are now (the live attributes named by the
         constructor's signature), in signature order."""
-        return {k: getattr(self, k) for k in self._param_names()}
+        return {k: getattr(self, k) for k in self.param_names()}
 
     def set_params(self, **params: Any) -> Controller:
         """Set hyperparameters by name (validated at the next :meth:`reset`); returns
         self. Unknown names raise ConfigError."""
-        names = self._param_names()
+        names = self.param_names()
         for k, v in params.items():
             if k not in names:
                 raise ConfigError(f"{self.name}.{k}", v, f"a hyperparameter: {', '.join(names)}")
@@ -152,7 +152,7 @@ class Controller(ABC):
         as its own nominal model (a separate instance). Other hyperparameters keep their
         defaults unless given in ``hyper``.
         """
-        names = cls._param_names()
+        names = cls.param_names()
         kw = dict(hyper)
         if "n_joints" in names:
             kw.setdefault("n_joints", int(plant.n_joints))

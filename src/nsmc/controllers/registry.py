@@ -161,7 +161,7 @@ def build_controller(name: str, plant: Any, Ts: float, /, **hyper: Any) -> Any:
     overrides ``hyper`` (plus ``nominal_scale`` for model-based controllers); unknown
     keys raise ConfigError naming them."""
     p = preset(name)
-    known = [k for k in p.cls._param_names() if k not in ("nominal", "n_joints")]
+    known = [k for k in p.cls.param_names() if k not in ("nominal", "n_joints")]
     extra = ["nominal_scale"] if p.cls.needs_model else []
     for k, v in hyper.items():
         if k not in known and k not in extra:

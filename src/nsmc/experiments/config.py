@@ -2,7 +2,8 @@
 
 A config names a plant, a controller, a reference and the loop's options::
 
-    [plant]                  # kind: two_link | pinocchio | mujoco | ur5 | panda | panda_mujoco
+    [plant]                  # kind: a registered plant kind (PLANT_KINDS): two_link |
+                             #   pinocchio | mujoco | ur5 | panda | panda_mujoco | ...
     kind = "two_link"
     payload = 0.0            # two_link: any TwoLinkArmParams field, plus payload (kg)
 
@@ -57,7 +58,9 @@ from ..trajectories import reference_from_dict
 from .pipeline import Scenario
 
 SECTIONS = ("plant", "controller", "reference", "sim", "disturbance", "change", "run", "sweep")
-PLANT_KINDS = ("two_link", "pinocchio", "mujoco", "ur5", "panda", "panda_mujoco")
+PlantBuilder = Callable[[dict[str, Any], Path], Any]
+#: config plant kinds: name -> build(section, base), filled by register_plant_kind
+PLANT_KINDS: dict[str, PlantBuilder] = {}
 DISTURBANCE_KINDS = ("constant", "sine", "step")
 
 
@@ -128,60 +131,106 @@ def _no_extra(section: dict[str, Any], where: str, allowed: list[str]) -> None:
 
 
 def _plant(cfg: dict[str, Any], base: Path) -> Any:
+    """The plant of a config: a registered plant kind (:func:`register_plant_kind`)."""
     cfg = dict(cfg)
     kind = cfg.pop("kind", "two_link")
-    if kind not in PLANT_KINDS:
-        raise ConfigError("plant.kind", kind, f"one of {PLANT_KINDS}")
-    if kind == "two_link":
-        payload = _number(cfg, "payload", 0.0, "plant", "a mass >= 0 (kg)", lambda v: v >= 0)
-        names = [f.name for f in fields(TwoLinkArmParams) if f.name != "payload"]
-        _no_extra({k: v for k, v in cfg.items() if k not in names}, "plant", names + ["payload"])
-        defaults = {f.name: f.default for f in fields(TwoLinkArmParams)}
-        for k, v in cfg.items():  # name the field before TwoLinkArmParams sees it
-            if isinstance(defaults[k], tuple):
-                try:
-                    ok = _real_array(v).shape == (2,)
-                except ValueError:
-                    ok = False
-                if not ok:
-                    raise ConfigError(f"plant.{k}", v, "two numbers (one per joint)")
-            elif isinstance(defaults[k], float):
-                try:
-                    _finite(v)
-                except (TypeError, ValueError):
-                    raise ConfigError(f"plant.{k}", v, "a finite number") from None
-        try:
-            params = TwoLinkArmParams.from_dict(cfg)
-        except ConfigError as exc:  # its fields are called arm.<name>
-            raise ConfigError(exc.field.replace("arm.", "plant.", 1), exc.value,
-                              exc.allowed) from None
-        except (TypeError, ValueError) as exc:
-            raise ConfigError("plant", cfg, f"TwoLinkArmParams fields ({exc})") from None
-        return TwoLinkArm(params.with_payload(payload) if payload else params)
-    from ..plants import robots
+    build = PLANT_KINDS.get(kind) if isinstance(kind, str) else None
+    if build is None:
+        raise ConfigError("plant.kind", kind, f"one of {tuple(PLANT_KINDS)}")
+    return build(cfg, base)
 
-    if kind in ("ur5", "panda", "panda_mujoco"):
+
+def register_plant_kind(name: str) -> Callable[[PlantBuilder], PlantBuilder]:
+    """Decorator registering ``build(section, base) -> Plant`` as ``[plant] kind = name``.
+
+    ``section`` is the config's ``[plant]`` table without ``kind`` (the builder must
+    refuse keys it does not know, e.g. with :func:`no_extra_keys`); ``base`` is the
+    config's folder, for relative paths.
+    """
+    def decorate(fn: PlantBuilder) -> PlantBuilder:
+        PLANT_KINDS[name] = fn
+        return fn
+    return decorate
+
+
+def no_extra_keys(section: dict[str, Any], where: str, allowed: list[str]) -> None:
+    """ConfigError naming the first key of ``section`` (after the known ones were
+    taken out) as not one of ``allowed``."""
+    _no_extra(section, where, allowed)
+
+
+@register_plant_kind("two_link")
+def _two_link(cfg: dict[str, Any], base: Path) -> Any:
+    """The analytic two-link arm: any TwoLinkArmParams field, plus payload (kg)."""
+    payload = _number(cfg, "payload", 0.0, "plant", "a mass >= 0 (kg)", lambda v: v >= 0)
+    names = [f.name for f in fields(TwoLinkArmParams) if f.name != "payload"]
+    _no_extra({k: v for k, v in cfg.items() if k not in names}, "plant", names + ["payload"])
+    defaults = {f.name: f.default for f in fields(TwoLinkArmParams)}
+    for k, v in cfg.items():  # name the field before TwoLinkArmParams sees it
+        if isinstance(defaults[k], tuple):
+            try:
+                ok = _real_array(v).shape == (2,)
+            except ValueError:
+                ok = False
+            if not ok:
+                raise ConfigError(f"plant.{k}", v, "two numbers (one per joint)")
+        elif isinstance(defaults[k], float):
+            try:
+                _finite(v)
+            except (TypeError, ValueError):
+                raise ConfigError(f"plant.{k}", v, "a finite number") from None
+    try:
+        params = TwoLinkArmParams.from_dict(cfg)
+    except ConfigError as exc:  # its fields are called arm.<name>
+        raise ConfigError(exc.field.replace("arm.", "plant.", 1), exc.value,
+                          exc.allowed) from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError("plant", cfg, f"TwoLinkArmParams fields ({exc})") from None
+    return TwoLinkArm(params.with_payload(payload) if payload else params)
+
+
+def _ready_robot(name: str) -> PlantBuilder:
+    def build(cfg: dict[str, Any], base: Path) -> Any:
+        from ..plants import robots
+
         _no_extra(cfg, "plant", [])
-        return {"ur5": robots.ur5_plant, "panda": robots.panda_plant,
-                "panda_mujoco": robots.panda_mujoco_plant}[kind]()
-    key = "urdf" if kind == "pinocchio" else "xml"
+        return getattr(robots, f"{name}_plant")()
+    return build
+
+
+for _name in ("ur5", "panda", "panda_mujoco"):
+    register_plant_kind(_name)(_ready_robot(_name))
+
+
+def _model_file(cfg: dict[str, Any], key: str, base: Path) -> Path:
     path = cfg.pop(key, None)
     if not isinstance(path, str):
         raise ConfigError(f"plant.{key}", path, "a model file path")
-    path = (base / path) if not Path(path).is_absolute() else Path(path)
-    if not path.exists():
-        raise ConfigError(f"plant.{key}", str(path), "an existing file")
-    if kind == "pinocchio":
-        from ..plants.pinocchio_plant import PinocchioPlant
+    full = (base / path) if not Path(path).is_absolute() else Path(path)
+    if not full.exists():
+        raise ConfigError(f"plant.{key}", str(full), "an existing file")
+    return full
 
-        dirs = cfg.pop("package_dirs", [])
-        if not (isinstance(dirs, list) and all(isinstance(d, str) for d in dirs)):
-            raise ConfigError("plant.package_dirs", dirs, "a list of folder paths")
-        dirs = [str(base / d) for d in dirs]
-        _no_extra(cfg, "plant", ["urdf", "package_dirs"])
-        return PinocchioPlant.from_urdf(str(path), package_dirs=dirs)
+
+@register_plant_kind("pinocchio")
+def _pinocchio(cfg: dict[str, Any], base: Path) -> Any:
+    """A URDF arm through Pinocchio: urdf = "file.urdf", package_dirs = [...]."""
+    from ..plants.pinocchio_plant import PinocchioPlant
+
+    path = _model_file(cfg, "urdf", base)
+    dirs = cfg.pop("package_dirs", [])
+    if not (isinstance(dirs, list) and all(isinstance(d, str) for d in dirs)):
+        raise ConfigError("plant.package_dirs", dirs, "a list of folder paths")
+    _no_extra(cfg, "plant", ["urdf", "package_dirs"])
+    return PinocchioPlant.from_urdf(str(path), package_dirs=[str(base / d) for d in dirs])
+
+
+@register_plant_kind("mujoco")
+def _mujoco(cfg: dict[str, Any], base: Path) -> Any:
+    """A MuJoCo model: xml = "model.xml"."""
     from ..plants.mujoco_plant import MujocoPlant
 
+    path = _model_file(cfg, "xml", base)
     _no_extra(cfg, "plant", ["xml"])
     return MujocoPlant.from_xml(str(path))
 

@@ -3,7 +3,7 @@
 This is the form most published control code takes: state vectors as numpy arrays,
 ``np.linalg.solve`` for M^-1, vectorised ``np.tanh``, matrix products for the
 networks, and a Python ``for`` loop over samples and RK4 substeps. It shares no code
-with the compiled kernels (:mod:`nsmc.controllers._kernels`, :mod:`nsmc.sim._loop`,
+with the compiled kernels (the controllers' modules, :mod:`nsmc.sim.loop`,
 :mod:`nsmc.plants.two_link`): it reads the plant's physical parameters, the
 controller's hyperparameters (``get_params()``) and its initial learned state
 (``get_state()``) and re-implements the equations from the paper. Tests compare the
@@ -290,19 +290,22 @@ class ReferenceRun:
     message: str = ""
 
 
+#: numpy counterparts by controller kind: kind -> builder(controller, seed)
+REFERENCES: dict[str, Any] = {
+    # an NSMC is reset with ``seed`` to read its initial learned state (NN1 weights)
+    "nsmc": lambda c, seed: NSMCReference(c.reset(seed).get_params(), c.get_state()),
+    "smc": lambda c, seed: SMCReference(c.get_params()),
+}
+
+
 def make_controller(controller: Any, seed: int | None = 0) -> NSMCReference | SMCReference:
-    """The numpy counterpart of a library controller (NSMC or SMC).
-
-    An NSMC is reset with ``seed`` to read its initial learned state (NN1 weights).
-    """
-    from ..controllers import NSMC, SMC
-
-    if isinstance(controller, NSMC):
-        controller.reset(seed)
-        return NSMCReference(controller.get_params(), controller.get_state())
-    if isinstance(controller, SMC):
-        return SMCReference(controller.get_params())
-    raise ConfigError("reference.controller", type(controller).__name__, "NSMC or SMC")
+    """The numpy counterpart of a library controller, by its registered kind (those in
+    :data:`REFERENCES`)."""
+    build = REFERENCES.get(getattr(controller, "kind", None))
+    if build is None:
+        raise ConfigError("reference.controller", type(controller).__name__,
+                          f"a controller of kind {' or '.join(REFERENCES)}")
+    return build(controller, seed)
 
 
 def simulate_reference(
