@@ -1,7 +1,10 @@
-"""One conformance check over every plant, including a user's own plant class.
+"""One conformance check over every plant, including a user's own plant classes.
 
-``check_plant`` must pass for each built-in plant and for a plant written by a user on
-top of ``PlantBase``, and it must reject plants that break the protocol.
+``check_plant`` must pass for each built-in plant and for plants written by a user on
+top of ``PlantBase`` (one with the protocol only, one declaring every capability), run
+as named checks (``plant_checks``) so that a failure says which property broke; and it
+must reject plants that break the protocol or a capability they declare, naming the
+check.
 """
 
 from __future__ import annotations
@@ -13,7 +16,16 @@ import pytest
 
 from nsmc.controllers import NSMC
 from nsmc.metrics import rms_error
-from nsmc.plants import Plant, PlantBase, TwoLinkArm, TwoLinkArmParams, check_plant
+from nsmc.plants import (
+    DynamicsModel,
+    Plant,
+    PlantBase,
+    TwoLinkArm,
+    TwoLinkArmParams,
+    VariantPlant,
+    check_plant,
+    plant_checks,
+)
 from nsmc.sim import simulate
 from nsmc.trajectories import Sinusoid
 
@@ -40,12 +52,41 @@ class Pendulum(PlantBase):
                      - self.mass * self.g * self.length * math.cos(q[0]))
 
 
+class ModelPendulum(Pendulum):
+    """The user's pendulum declaring every capability: its model and its variants.
+
+    The bob is a point mass at the tip, so a payload adds to its mass.
+    """
+
+    def mass_matrix(self, q):
+        return np.array([[self.mass * self.length**2]])
+
+    def friction(self, dq):
+        return self.damping * np.asarray(dq, dtype=float)
+
+    def bias(self, q, dq):
+        return self.friction(dq) + self.mass * self.g * self.length * np.sin(q)
+
+    def inverse_dynamics(self, q, dq, ddq):
+        return self.mass_matrix(q) @ ddq + self.bias(q, dq)
+
+    def nominal_copy(self, scale=1.0):
+        return type(self)(self.mass * scale, self.length, self.damping * scale, self.g,
+                          float(self.tau_max[0]))
+
+    def changed(self, payload=0.0, friction_scale=1.0):
+        return type(self)(self.mass + payload, self.length, self.damping * friction_scale,
+                          self.g, float(self.tau_max[0]))
+
+
 def _builtin_plants():
-    """(id, factory) for every plant class the package ships."""
+    """(id, factory) for every plant class the package ships, and the users' plants."""
     out = [
         ("two_link_karnopp", TwoLinkArm.paper),
         ("two_link_smooth", lambda: TwoLinkArm(TwoLinkArmParams(friction_model="smooth"))),
+        ("two_link_payload", lambda: TwoLinkArm.paper().with_payload(2.0)),
         ("pendulum_user", Pendulum),
+        ("pendulum_user_model", ModelPendulum),
     ]
     try:
         import pinocchio  # noqa: F401
@@ -92,6 +133,31 @@ def test_check_plant_passes(factory):
     assert isinstance(plant, Plant)
     for seed in (0, 1):
         check_plant(plant, seed=seed)
+
+
+def _named_checks():
+    """One case per plant and check that applies to it (scikit-learn's
+    ``parametrize_with_checks``)."""
+    return [pytest.param(factory, name, id=f"{pid}-{name}")
+            for pid, factory in PLANTS for name, _ in plant_checks(factory())]
+
+
+@pytest.mark.parametrize("factory, name", _named_checks())
+def test_named_check(factory, name):
+    plant = factory()
+    check = dict(plant_checks(plant))[name]
+    for seed in (0, 1, 2):
+        check(plant, seed)
+
+
+def test_checks_follow_the_declared_capabilities():
+    assert not isinstance(Pendulum(), DynamicsModel)
+    assert isinstance(ModelPendulum(), VariantPlant)
+    assert [n for n, _ in plant_checks(Pendulum())] == [
+        "protocol", "forward_dynamics", "advance", "joint_names"]
+    assert [n for n, _ in plant_checks(ModelPendulum())] == [
+        "protocol", "forward_dynamics", "advance", "joint_names", "dynamics_model",
+        "variants"]
 
 
 def test_every_shipped_backend_is_covered():
@@ -144,18 +210,82 @@ class _NoProtocol:
         return np.zeros(1)
 
 
-@pytest.mark.parametrize("broken, reason", [
-    (_WrongShape, "shape"),
-    (_ModifiesInputs, "modified its inputs"),
-    (_AdvanceIgnoresTorque, "forward_dynamics over a tiny step"),
-    (_AdvanceWrongSign, "q'"),
-    (_NonFinite, "non-finite"),
-    (_BadLimits, "tau_max must be positive"),
-    (_NoProtocol, "does not implement Plant"),
+class _TooManyNames(Pendulum):
+    joint_names = ("hinge", "extra")
+
+
+class _IndefiniteM(ModelPendulum):
+    def mass_matrix(self, q):
+        return -super().mass_matrix(q)
+
+
+class _BiasWithoutGravity(ModelPendulum):
+    def bias(self, q, dq):
+        return self.friction(dq)
+
+
+class _InverseWithoutFriction(ModelPendulum):
+    def inverse_dynamics(self, q, dq, ddq):
+        return super().inverse_dynamics(q, dq, ddq) - self.friction(dq)
+
+
+class _NominalIsSelf(ModelPendulum):
+    def nominal_copy(self, scale=1.0):
+        return self
+
+
+class _NominalSharesArrays(ModelPendulum):
+    def nominal_copy(self, scale=1.0):
+        copy = super().nominal_copy(scale)
+        copy.tau_max = self.tau_max
+        return copy
+
+
+class _NominalIgnoresScale(ModelPendulum):
+    def nominal_copy(self, scale=1.0):
+        return super().nominal_copy(1.0)
+
+
+class _PayloadIgnored(ModelPendulum):
+    def changed(self, payload=0.0, friction_scale=1.0):
+        return super().changed(0.0, friction_scale)
+
+
+class _FrictionIgnored(ModelPendulum):
+    def changed(self, payload=0.0, friction_scale=1.0):
+        return super().changed(payload, 1.0)
+
+
+class _ChangedLosesNames(ModelPendulum):
+    def changed(self, payload=0.0, friction_scale=1.0):
+        new = super().changed(payload, friction_scale)
+        new.joint_names = ("renamed",)
+        return new
+
+
+@pytest.mark.parametrize("broken, check, reason", [
+    (_WrongShape, "forward_dynamics", "shape"),
+    (_ModifiesInputs, "forward_dynamics", "modified its inputs"),
+    (_AdvanceIgnoresTorque, "advance", "forward_dynamics over a tiny step"),
+    (_AdvanceWrongSign, "advance", "q'"),
+    (_NonFinite, "forward_dynamics", "non-finite"),
+    (_BadLimits, "protocol", "tau_max must be positive"),
+    (_NoProtocol, "protocol", "does not implement Plant"),
+    (_TooManyNames, "joint_names", "2 names for 1 joints"),
+    (_IndefiniteM, "dynamics_model", "not positive definite"),
+    (_BiasWithoutGravity, "dynamics_model", r"forward_dynamics\(M q'' \+ bias\) != q''"),
+    (_InverseWithoutFriction, "dynamics_model", r"inverse_dynamics != M q'' \+ bias"),
+    (_NominalIsSelf, "variants", "returned the plant itself"),
+    (_NominalSharesArrays, "variants", "shares its array 'tau_max'"),
+    (_NominalIgnoresScale, "variants", r"nominal_copy\(2.0\) does not increase M"),
+    (_PayloadIgnored, "variants", r"changed\(payload=1.0\) does not increase M"),
+    (_FrictionIgnored, "variants", "leaves friction in bias"),
+    (_ChangedLosesNames, "variants", "lost the joint names"),
 ])
-def test_check_plant_rejects_broken_plants(broken, reason):
-    with pytest.raises(AssertionError, match=reason):
+def test_check_plant_rejects_broken_plants(broken, check, reason):
+    with pytest.raises(AssertionError, match=reason) as exc:
         check_plant(broken())
+    assert str(exc.value).startswith(f"[{check}] ")
 
 
 # --- a user's plant in closed loop ---------------------------------------------------

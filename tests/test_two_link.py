@@ -7,7 +7,7 @@ import pytest
 
 from nsmc.errors import ConfigError
 from nsmc.plants import Link, TwoLinkArm, TwoLinkArmParams, check_plant, rk4_step
-from nsmc.plants.two_link import arm_rk4_step
+from nsmc.plants.two_link import TAU_MAX_OFFSET, arm_rk4_step, arm_tau_max
 
 RNG_SEED = 20000
 
@@ -299,6 +299,16 @@ def test_payload_raises_tip_inertia():
     a0 = arm.with_params(coulomb=(0, 0)).forward_dynamics(q, dq, tau)
     a1 = loaded.with_params(coulomb=(0, 0)).forward_dynamics(q, dq, tau)
     assert tau @ a1 < tau @ a0
+
+
+def test_torque_limits_in_the_parameter_vector():
+    """The public names for the kernels' torque-limit entries: a view into p (compiled
+    code reads the limits without a copy)."""
+    arm = TwoLinkArm(TwoLinkArmParams(tau_max=(321.0, 123.0)))
+    np.testing.assert_array_equal(arm.p[TAU_MAX_OFFSET:TAU_MAX_OFFSET + 2], (321.0, 123.0))
+    view = arm_tau_max(arm.p)
+    np.testing.assert_array_equal(view, arm.tau_max)
+    assert np.shares_memory(view, arm.p)
 
 
 def test_params_dict_round_trip():

@@ -1,5 +1,10 @@
 """Plants: simulated manipulators behind one protocol.
 
+:class:`Plant` is what the simulator needs; :class:`NamedJoints`,
+:class:`DynamicsModel`, :class:`InPlaceDynamics` and :class:`VariantPlant` are the
+capabilities a plant may declare (:mod:`nsmc.plants.base`), checked by
+:func:`check_plant` for every plant that claims them.
+
 :class:`PinocchioPlant`, :class:`MujocoPlant` and the ready robots of
 :mod:`nsmc.plants.robots` are imported on first use, so ``import nsmc.plants`` works
 without the optional Pinocchio and MuJoCo dependencies.
@@ -8,7 +13,17 @@ without the optional Pinocchio and MuJoCo dependencies.
 from importlib import import_module
 from typing import Any
 
-from .base import Plant, PlantBase, check_plant, rk4_step
+from .base import (
+    DynamicsModel,
+    InPlaceDynamics,
+    NamedJoints,
+    Plant,
+    PlantBase,
+    VariantPlant,
+    check_plant,
+    plant_checks,
+    rk4_step,
+)
 from .two_link import Link, TwoLinkArm, TwoLinkArmParams
 
 _LAZY = {
@@ -22,7 +37,8 @@ _LAZY = {
     "two_link_mujoco_plant": ".robots",
 }
 
-__all__ = ["Plant", "PlantBase", "check_plant", "rk4_step", "Link", "TwoLinkArm",
+__all__ = ["Plant", "PlantBase", "NamedJoints", "DynamicsModel", "InPlaceDynamics",
+           "VariantPlant", "check_plant", "plant_checks", "rk4_step", "Link", "TwoLinkArm",
            "TwoLinkArmParams", *_LAZY]
 
 

@@ -30,6 +30,14 @@ What MuJoCo computes, in the terms of (1):
   ``MUJOCO_LOG.TXT`` in the working directory, is replaced when no other handler has
   been installed.
 
+Variants (:class:`~nsmc.plants.base.VariantPlant`) are edited copies of the compiled
+model: ``nominal_copy(scale)`` scales every body's mass and inertia and the joint
+friction; ``changed(payload, friction_scale)`` merges a point mass into the body of
+the last joint (its mass, centre of mass and inertia, by the parallel-axis theorem)
+and scales the joint friction. Both then recompute the constants MuJoCo's compiler
+derives from the inertias (``mj_setConst``), so the result equals a model compiled
+with the payload as a body of its own (tested).
+
 Integrator: RK4 by default (``integrator="RK4"``), the same fourth-order scheme the
 other plants use, so a given plant step h gives comparable accuracy across plants and
 the cross-checks compare models rather than integrators. MuJoCo's own default
@@ -51,11 +59,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
-from .base import FloatArray
-from .pinocchio_plant import _joint_vector  # shared validation; imports no Pinocchio
-from .two_link import TwoLinkArmParams
+from .base import FloatArray, joint_names_or_default, joint_vector, point3
+from .two_link import TwoLinkArm, TwoLinkArmParams
+from .two_link_geometry import two_link_links
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 MESH_MODES = ("none", "collision")
@@ -113,6 +122,17 @@ class MujocoPlant:
         Keep the model's gravity (default); False sets it to zero.
     source : str, optional
         Where the model came from (recorded by :meth:`describe`).
+    payload_offset : sequence of 3 float
+        Where :meth:`changed` puts a payload by default: a point in the frame of the
+        last joint's body, m (default its origin; the tip for :meth:`two_link_arm`).
+
+    Attributes
+    ----------
+    joint_names : tuple of str
+        The model's joint names; an unnamed joint i is called ``"joint<i+1>"``.
+
+    Implements :class:`~nsmc.plants.base.Plant`, :class:`~nsmc.plants.base.NamedJoints`,
+    :class:`~nsmc.plants.base.DynamicsModel` and :class:`~nsmc.plants.base.VariantPlant`.
     """
 
     def __init__(
@@ -125,6 +145,7 @@ class MujocoPlant:
         friction_coulomb: Any = None,
         gravity: bool = True,
         source: str | None = None,
+        payload_offset: ArrayLike = (0.0, 0.0, 0.0),
     ) -> None:
         mj = _mujoco()
         self._mj = mj
@@ -143,15 +164,17 @@ class MujocoPlant:
         if not gravity:
             model.opt.gravity[:] = 0.0
         nv = int(model.nv)
-        model.dof_damping[:] = _joint_vector("friction_viscous", friction_viscous,
-                                             model.dof_damping, nv)
-        model.dof_frictionloss[:] = _joint_vector("friction_coulomb", friction_coulomb,
-                                                  model.dof_frictionloss, nv)
+        model.dof_damping[:] = joint_vector("friction_viscous", friction_viscous,
+                                            model.dof_damping, nv)
+        model.dof_frictionloss[:] = joint_vector("friction_coulomb", friction_coulomb,
+                                                 model.dof_frictionloss, nv)
         self.model = model
         self.data = mj.MjData(model)
         m = int(model.nv)
         self.n_joints = m
-        self.joint_names = tuple(model.joint(i).name for i in range(model.njnt))
+        self.joint_names = joint_names_or_default(
+            [model.joint(i).name for i in range(model.njnt)], m)
+        self.payload_offset = point3("payload_offset", payload_offset)
         self.integrator = integrator
         self.gravity_on = bool(gravity)
         self.source = source
@@ -164,7 +187,7 @@ class MujocoPlant:
         rng = np.asarray(model.jnt_actfrcrange, dtype=float)
         level = np.minimum(-rng[:, 0], rng[:, 1])
         default[limited & (level > 0)] = level[limited & (level > 0)]
-        self.tau_max = _joint_vector("tau_max", tau_max, default, m, positive=True)
+        self.tau_max = joint_vector("tau_max", tau_max, default, m, positive=True)
         self._M = np.zeros((m, m))
 
     @staticmethod
@@ -210,9 +233,11 @@ class MujocoPlant:
         """The paper's horizontal two-link arm from ``models/two_link_arm.xml``.
 
         Link masses, centres of mass and inertias are set from
-        :func:`nsmc.plants.robots.two_link_links`, so that M(q) has exactly p1, p2, p3;
-        joint damping = viscous friction F_v, frictionloss = Coulomb level F_c, torque
-        limits = ``params.tau_max``; no gravity, no contacts.
+        :func:`nsmc.plants.two_link_geometry.two_link_links`, so that M(q) has exactly
+        p1, p2, p3; joint damping = viscous friction F_v, frictionloss = Coulomb level F_c, torque
+        limits = ``params.tau_max``; no gravity, no contacts. The payload point of
+        :meth:`changed` is the tip (site ``tip``, (l2, 0, 0) in link 2's frame), as for
+        :meth:`TwoLinkArm.changed`.
 
         Parameters
         ----------
@@ -221,8 +246,6 @@ class MujocoPlant:
         **kwargs
             Keyword arguments of :class:`MujocoPlant` (``tau_max`` overrides).
         """
-        from .robots import two_link_links
-
         mj = _mujoco()
         pr = params if params is not None else TwoLinkArmParams.paper()
         spec = mj.MjSpec.from_file(os.fspath(two_link_arm_xml()))
@@ -239,6 +262,7 @@ class MujocoPlant:
         spec.body("link2").pos = [pr.l1, 0.0, 0.0]
         spec.site("tip").pos = [pr.l2, 0.0, 0.0]
         kwargs.setdefault("tau_max", np.array(pr.tau_max, dtype=float))
+        kwargs.setdefault("payload_offset", (pr.l2, 0.0, 0.0))
         kwargs.setdefault("source", os.fspath(two_link_arm_xml()))
         plant = cls(spec.compile(), **kwargs)
         plant.params = pr
@@ -423,6 +447,103 @@ class MujocoPlant:
         self._mj.mj_energyVel(self.model, self.data)
         return float(self.data.energy[0] + self.data.energy[1])
 
+    # -- variants (nominal models, parameter changes) -----------------------------------
+    # Both edit a copy of the compiled mjModel (so they work for a model from any
+    # source, with no MjSpec kept) and then recompute what the compiler derives from
+    # the inertias at qpos0 (subtree masses, dof_M0, the invweight0 that set the
+    # softness of the dry-friction constraint, the mean inertia).
+    def _variant(self, model: Any, scale_friction: float, params: TwoLinkArmParams | None
+                 ) -> MujocoPlant:
+        mj = self._mj
+        mj.mj_setConst(model, mj.MjData(model))
+        # the compiler's mean diagonal inertia at qpos0 (it scales the constraint
+        # solver's tolerance), which mj_setConst leaves as it was
+        model.stat.meaninertia = float(np.mean(model.dof_M0))
+        plant = MujocoPlant(
+            model, integrator=None, tau_max=self.tau_max,
+            friction_viscous=model.dof_damping * scale_friction,
+            friction_coulomb=model.dof_frictionloss * scale_friction,
+            source=self.source, payload_offset=self.payload_offset)
+        # the model already carries the integrator and gravity of this plant
+        plant.integrator = self.integrator
+        plant.gravity_on = self.gravity_on
+        plant.locked_joints = self.locked_joints
+        plant.meshes = self.meshes
+        plant.params = params
+        return plant
+
+    def nominal_copy(self, scale: float = 1.0) -> MujocoPlant:
+        """A separate instance (own mjModel and mjData) for a controller's nominal model.
+
+        Parameters
+        ----------
+        scale : float
+            Factor (> 0) on every body's mass and rotational inertia and on the joint
+            friction (``dof_damping``, ``dof_frictionloss``); 1 gives an exact model.
+            Joint ``armature`` (rotor inertia) is kept, as in
+            :meth:`PinocchioPlant.nominal_copy`.
+
+        Raises
+        ------
+        ConfigError
+            ``nominal_scale`` if ``scale`` is not a finite number > 0.
+        """
+        if not (np.isfinite(scale) and scale > 0):
+            raise ConfigError("nominal_scale", scale, "a factor > 0")
+        model = copy.copy(self.model)
+        model.body_mass[:] *= scale
+        model.body_inertia[:] *= scale
+        params = (TwoLinkArm(self.params).nominal_copy(scale).params
+                  if self.params is not None else None)
+        return self._variant(model, float(scale), params)
+
+    def changed(self, payload: float = 0.0, friction_scale: float = 1.0,
+                payload_offset: ArrayLike | None = None) -> MujocoPlant:
+        """A new plant after a parameter change (this one is not modified).
+
+        The payload is a point mass rigidly fixed to the body of the last joint: that
+        body's mass, centre of mass (``body_ipos``) and inertia about the combined
+        centre of mass (parallel-axis theorem for the body and the point, then
+        re-diagonalised into ``body_inertia`` and ``body_iquat``) are replaced, so that
+        the body stands for body and payload together; no body or geom is added.
+
+        Parameters
+        ----------
+        payload : float
+            Point mass, kg (>= 0).
+        friction_scale : float
+            Factor (>= 0) on joint damping F_v (``dof_damping``) and on the dry
+            friction level F_c (``dof_frictionloss``), the plant's viscous and Coulomb
+            terms. Tendon friction, if the model has any, is kept.
+        payload_offset : sequence of 3 float, optional
+            Where the mass sits in that body's frame, m; default the plant's
+            ``payload_offset``.
+
+        Raises
+        ------
+        ConfigError
+            ``payload``, ``friction_scale`` or ``payload_offset`` out of range, or
+            ``payload`` on a body MuJoCo compiled as "simple" (jointed directly to the
+            world with its inertial frame at its own: MuJoCo fixes such a body's
+            inertia at compile time; ``<body simple="false">`` lifts that).
+        """
+        if not (np.isfinite(payload) and payload >= 0):
+            raise ConfigError("payload", payload, "a mass >= 0 (kg)")
+        if not (np.isfinite(friction_scale) and friction_scale >= 0):
+            raise ConfigError("friction_scale", friction_scale, "a factor >= 0")
+        offset = (self.payload_offset if payload_offset is None
+                  else point3("payload_offset", payload_offset))
+        model = copy.copy(self.model)
+        if payload:
+            _add_point_mass(self._mj, model, int(model.jnt_bodyid[model.njnt - 1]),
+                            float(payload), offset)
+        # describe() keeps the analytic parameters while they still describe the model
+        params = None
+        if self.params is not None and (
+                not payload or np.array_equal(offset, (self.params.l2, 0.0, 0.0))):
+            params = TwoLinkArm(self.params).changed(payload, friction_scale).params
+        return self._variant(model, float(friction_scale), params)
+
     # -- description -------------------------------------------------------------------
     def describe(self) -> dict[str, Any]:
         """JSON-able summary (infinite torque limits are written as None)."""
@@ -451,6 +572,50 @@ class MujocoPlant:
 
     def __repr__(self) -> str:
         return f"MujocoPlant({self.source!r}, n_joints={self.n_joints})"
+
+
+def _add_point_mass(mj: Any, model: Any, body: int, mass: float, point: FloatArray) -> None:
+    """Make ``body`` of ``model`` carry a point mass (kg) at ``point`` (m, body frame).
+
+    The combined inertia about the new centre of mass c' is
+
+        I' = R diag(I) R^T + m (|d|^2 E - d d^T) + m_p (|e|^2 E - e e^T),
+        d = c - c',  e = point - c',  c' = (m c + m_p point) / (m + m_p),
+
+    with R the rotation of the old principal axes (``body_iquat``); its eigenvectors
+    are the new principal axes.
+    """
+    if model.body_simple[body]:
+        # a body jointed directly to the world with its inertia at its frame: MuJoCo
+        # compiles its inertia as fixed and refuses a moved inertial frame
+        raise ConfigError("payload", mass,
+                          "a model whose last joint's body MuJoCo did not compile as "
+                          "'simple' (give that body simple=\"false\" in the MJCF)")
+    m0 = float(model.body_mass[body])
+    c0 = np.array(model.body_ipos[body], dtype=float)
+    rot = np.zeros(9)
+    mj.mju_quat2Mat(rot, model.body_iquat[body])
+    R = rot.reshape(3, 3)
+    m1 = m0 + mass
+    c1 = (m0 * c0 + mass * point) / m1
+
+    def about_c1(m: float, r: FloatArray) -> FloatArray:  # point inertia at offset r
+        return m * (float(r @ r) * np.eye(3) - np.outer(r, r))
+
+    inertia = R @ np.diag(model.body_inertia[body]) @ R.T + about_c1(m0, c0 - c1) \
+        + about_c1(mass, point - c1)
+    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    if np.linalg.det(axes) < 0:  # a rotation, not a reflection
+        axes[:, 0] = -axes[:, 0]
+    quat = np.zeros(4)
+    mj.mju_mat2Quat(quat, np.ascontiguousarray(axes).reshape(-1))
+    model.body_mass[body] = m1
+    model.body_ipos[body] = c1
+    model.body_iquat[body] = quat
+    model.body_inertia[body] = np.maximum(moments, 0.0)  # round-off below zero
+    # the compiler's shortcut "inertial frame = body frame" no longer holds (MuJoCo 4's
+    # mj_setConst recomputes the flag; earlier versions keep what it is set to here)
+    model.body_sameframe[body] = int(mj.mjtSameFrame.mjSAMEFRAME_NONE)
 
 
 def _resolve_mesh(filename: str, base: Path, package_dirs: Sequence[Path]) -> str:

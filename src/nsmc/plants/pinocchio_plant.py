@@ -29,9 +29,10 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
-from .base import FloatArray, PlantBase
+from .base import FloatArray, PlantBase, joint_vector, point3
 
 
 @njit(cache=True)
@@ -79,28 +80,11 @@ def _pinocchio() -> Any:
     return pinocchio
 
 
-def _joint_vector(field: str, value: Any, default: FloatArray, m: int, *,
-                  positive: bool = False) -> FloatArray:
-    """A per-joint vector from a scalar or a sequence (None -> ``default``)."""
-    if value is None:
-        v = np.array(default, dtype=float).reshape(-1)
-    else:
-        try:
-            v = np.broadcast_to(np.asarray(value, dtype=float), (m,)).copy()
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(field, value, f"a number or {m} numbers") from exc
-    if v.shape != (m,):
-        raise ConfigError(field, value, f"{m} numbers, one per joint")
-    if positive:
-        if np.any(np.isnan(v)) or np.any(v <= 0):
-            raise ConfigError(field, value, "numbers > 0 (inf for no limit)")
-    elif not (np.all(np.isfinite(v)) and np.all(v >= 0)):
-        raise ConfigError(field, value, "finite numbers >= 0")
-    return v
-
-
 class PinocchioPlant(PlantBase):
     """A fixed-base manipulator simulated with Pinocchio's rigid-body algorithms.
+
+    Implements :class:`~nsmc.plants.base.Plant`, :class:`~nsmc.plants.base.NamedJoints`,
+    :class:`~nsmc.plants.base.InPlaceDynamics` and :class:`~nsmc.plants.base.VariantPlant`.
 
     Parameters
     ----------
@@ -127,7 +111,16 @@ class PinocchioPlant(PlantBase):
     joint_names : sequence of str, optional
         Joints to keep, in any order (the plant uses the model's order). All other
         joints are locked at the model's neutral configuration
-        (``pinocchio.buildReducedModel``), e.g. a gripper's finger joints.
+        (``pinocchio.buildReducedModel``), e.g. a gripper's finger joints. The
+        attribute ``joint_names`` is then the kept joints' names, in model order.
+    payload_offset : sequence of 3 float
+        Where :meth:`changed` puts a payload by default: a point in the last joint's
+        frame, m (default its origin; the tip, for an arm that has one).
+
+    Attributes
+    ----------
+    joint_names : tuple of str
+        The model's joint names (``model.names[1:]``).
     """
 
     def __init__(
@@ -140,6 +133,7 @@ class PinocchioPlant(PlantBase):
         tau_max: Any = None,
         gravity: bool = True,
         joint_names: Sequence[str] | None = None,
+        payload_offset: ArrayLike = (0.0, 0.0, 0.0),
     ) -> None:
         pin = _pinocchio()
         self._pin = pin
@@ -155,12 +149,14 @@ class PinocchioPlant(PlantBase):
         self.data = model.createData()
         m = int(model.nv)
         self.n_joints = m
-        self.joint_names = tuple(str(model.names[i]) for i in range(1, model.njoints))
+        # PlantBase validates them (distinct, one per joint)
+        self.joint_names = [str(model.names[i]) for i in range(1, model.njoints)]
+        self.payload_offset = point3("payload_offset", payload_offset)
 
-        self.friction_viscous = _joint_vector("friction_viscous", friction_viscous,
-                                              model.damping, m)
-        self.friction_coulomb = _joint_vector("friction_coulomb", friction_coulomb,
-                                              model.friction, m)
+        self.friction_viscous = joint_vector("friction_viscous", friction_viscous,
+                                             model.damping, m)
+        self.friction_coulomb = joint_vector("friction_coulomb", friction_coulomb,
+                                             model.friction, m)
         if coulomb_smooth_velocity is not None:
             v_s = float(coulomb_smooth_velocity)
             if not (np.isfinite(v_s) and v_s > 0):
@@ -171,7 +167,7 @@ class PinocchioPlant(PlantBase):
         effort = np.array(model.effortLimit, dtype=float)
         # Pinocchio stores "no limit" as the largest double; URDFs sometimes write 0
         effort = np.where((effort > 0) & (effort < 1e300), effort, np.inf)
-        self.tau_max = _joint_vector("tau_max", tau_max, effort, m, positive=True)
+        self.tau_max = joint_vector("tau_max", tau_max, effort, m, positive=True)
         self.gravity_on = bool(gravity)
         self.source: str | None = None
         self._package_dirs: list[str] = []
@@ -384,7 +380,7 @@ class PinocchioPlant(PlantBase):
             model, friction_viscous=self.friction_viscous * friction_scale,
             friction_coulomb=self.friction_coulomb * friction_scale,
             coulomb_smooth_velocity=self.coulomb_smooth_velocity, tau_max=self.tau_max,
-            gravity=True)
+            gravity=True, payload_offset=self.payload_offset)
         if not self.gravity_on:
             plant.model.gravity = self._pin.Motion.Zero()
             plant.gravity_on = False
@@ -393,9 +389,20 @@ class PinocchioPlant(PlantBase):
         return plant
 
     def nominal_copy(self, scale: float = 1.0) -> PinocchioPlant:
-        """A separate instance for a model-based controller's nominal model: every
-        link's mass and rotational inertia, and the friction, multiplied by ``scale``
-        (1: an exact model; other values: a model mismatch)."""
+        """A separate instance for a model-based controller's nominal model.
+
+        Parameters
+        ----------
+        scale : float
+            Factor (> 0) on every link's mass and rotational inertia and on the
+            friction coefficients (1: an exact model; other values: a model mismatch).
+            Rotor inertia (``model.armature``) is kept as it is.
+
+        Raises
+        ------
+        ConfigError
+            ``nominal_scale`` if ``scale`` is not a finite number > 0.
+        """
         if not (np.isfinite(scale) and scale > 0):
             raise ConfigError("nominal_scale", scale, "a factor > 0")
         pin = self._pin
@@ -406,20 +413,35 @@ class PinocchioPlant(PlantBase):
         return self._variant(model, scale)
 
     def changed(self, payload: float = 0.0, friction_scale: float = 1.0,
-                payload_offset: Sequence[float] = (0.0, 0.0, 0.0)) -> PinocchioPlant:
-        """A new plant after a parameter change: a point mass ``payload`` (kg) fixed to
-        the last link at ``payload_offset`` (m, in that joint's frame), and friction
-        multiplied by ``friction_scale``."""
+                payload_offset: ArrayLike | None = None) -> PinocchioPlant:
+        """A new plant after a parameter change (this one is not modified).
+
+        Parameters
+        ----------
+        payload : float
+            Point mass (kg, >= 0) fixed to the last link.
+        friction_scale : float
+            Factor (>= 0) on the viscous and Coulomb coefficients.
+        payload_offset : sequence of 3 float, optional
+            Where the mass sits, m, in the last joint's frame; default the plant's
+            ``payload_offset``.
+
+        Raises
+        ------
+        ConfigError
+            ``payload``, ``friction_scale`` or ``payload_offset`` out of range.
+        """
         if not (np.isfinite(payload) and payload >= 0):
             raise ConfigError("payload", payload, "a mass >= 0 (kg)")
         if not (np.isfinite(friction_scale) and friction_scale >= 0):
             raise ConfigError("friction_scale", friction_scale, "a factor >= 0")
+        offset = (self.payload_offset if payload_offset is None
+                  else point3("payload_offset", payload_offset))
         pin = self._pin
         model = pin.Model(self.model)
         if payload:
             last = model.njoints - 1
-            point = pin.Inertia(float(payload), np.asarray(payload_offset, dtype=float),
-                                np.zeros((3, 3)))
+            point = pin.Inertia(float(payload), offset, np.zeros((3, 3)))
             model.inertias[last] = model.inertias[last] + point
         return self._variant(model, friction_scale)
 

@@ -22,7 +22,6 @@ links riding rigidly on the hand.
 from __future__ import annotations
 
 import importlib.util
-import math
 import os
 import sys
 from pathlib import Path
@@ -31,7 +30,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConfigError
-from .two_link import Link, TwoLinkArmParams
+from .two_link import TwoLinkArmParams
+from .two_link_geometry import two_link_links  # also public here, robots.two_link_links
 
 if TYPE_CHECKING:  # imported lazily at run time: both back ends are optional
     from .mujoco_plant import MujocoPlant
@@ -46,46 +46,7 @@ _UR5_URDF = "ur_description/urdf/ur5_robot.urdf"
 _PANDA_URDF = "panda_description/urdf/panda.urdf"
 
 
-# --- the paper's arm as a physical two-link chain ----------------------------------
-def two_link_links(params: TwoLinkArmParams | None = None) -> tuple[Link, Link]:
-    """Masses, centres of mass and inertias that reproduce p1, p2, p3 exactly.
-
-    With the inertias about the centres of mass,
-
-        p1 = I1 + m1 lc1^2 + I2 + m2 (l1^2 + lc2^2),  p2 = I2 + m2 lc2^2,
-        p3 = m2 l1 lc2.
-
-    Only p1..p3 are observable on a horizontal arm, so one realisation is chosen:
-    link 2's centre of mass at mid-link (lc2 = l2 / 2) when that leaves I2 > 0 and
-    I1 + m1 lc1^2 > 0, otherwise at the geometric mean of the feasible interval
-    p3 l1 / (p1 - p2) < lc2 < p2 l1 / p3 (non-empty exactly when M(q) is positive
-    definite, p2 (p1 - p2) > p3^2); m2 = p3 / (l1 lc2). Link 1's centre of mass is at
-    mid-link with m1 = m2 (capped so that I1 keeps at least half of I1 + m1 lc1^2).
-
-    Parameters
-    ----------
-    params : TwoLinkArmParams, optional
-        Default :meth:`TwoLinkArmParams.paper`. A tip payload is already in p1..p3.
-
-    Returns
-    -------
-    link1, link2 : Link
-        Mass (kg), length (m), centre-of-mass distance (m), inertia about the centre
-        of mass (kg m^2).
-    """
-    pr = params if params is not None else TwoLinkArmParams.paper()
-    p1, p2, p3, l1, l2 = pr.p1, pr.p2, pr.p3, pr.l1, pr.l2
-    lo, hi = p3 * l1 / (p1 - p2), p2 * l1 / p3
-    lc2 = 0.5 * l2 if lo < 0.5 * l2 < hi else math.sqrt(lo * hi)
-    m2 = p3 / (l1 * lc2)
-    I2 = p2 - m2 * lc2**2
-    A = p1 - p2 - m2 * l1**2  # = I1 + m1 lc1^2
-    lc1 = 0.5 * l1
-    m1 = min(m2, 0.5 * A / lc1**2)
-    I1 = A - m1 * lc1**2
-    return Link(m1, l1, lc1, I1), Link(m2, l2, lc2, I2)
-
-
+# --- the paper's arm for Pinocchio and MuJoCo ----------------------------------------
 def two_link_pinocchio_model(params: TwoLinkArmParams | None = None) -> Any:
     """The two-link arm as a ``pinocchio.Model``: two z-axis revolute joints, no gravity.
 
@@ -124,12 +85,14 @@ def two_link_pinocchio_plant(params: TwoLinkArmParams | None = None,
     Friction, torque limits and the Coulomb form follow ``params``: the ``"smooth"``
     model maps to ``coulomb_smooth_velocity = params.smooth_velocity``; the
     ``"karnopp"`` model maps to the exact sign (no stiction band), so the two plants
-    differ only while a joint with Coulomb friction is at rest. ``kwargs`` override.
+    differ only while a joint with Coulomb friction is at rest. The payload point of
+    :meth:`PinocchioPlant.changed` is the tip, (l2, 0, 0) in joint 2's frame, as for
+    :meth:`TwoLinkArm.changed`. ``kwargs`` override.
     """
     from .pinocchio_plant import PinocchioPlant
 
     pr = params if params is not None else TwoLinkArmParams.paper()
-    kw: dict[str, Any] = {"gravity": False}
+    kw: dict[str, Any] = {"gravity": False, "payload_offset": (pr.l2, 0.0, 0.0)}
     if pr.friction_model == "smooth":
         kw["coulomb_smooth_velocity"] = pr.smooth_velocity
     kw.update(kwargs)

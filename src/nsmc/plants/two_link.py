@@ -7,9 +7,10 @@
     f   = F_v q' + F_c sgn(q')                           (viscous + Coulomb)
 
 No gravity (the arm moves in the horizontal plane). The compiled kernels below work on
-a flat float64 parameter vector (layout ``_P_*``) so that the closed-loop simulator
-and model-based controllers can call them from numba code; :class:`TwoLinkArm` is the
-Python face of the same functions.
+a flat float64 parameter vector (layout ``_P_*``; the torque limits, which the
+simulator reads, are public as :data:`TAU_MAX_OFFSET` and :func:`arm_tau_max`) so that
+the closed-loop simulator and model-based controllers can call them from numba code;
+:class:`TwoLinkArm` is the Python face of the same functions.
 
 Coulomb friction has two named forms (``friction_model``):
 
@@ -27,13 +28,18 @@ Coulomb friction has two named forms (``friction_model``):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 from numba import njit
 
 from ..errors import ConfigError
-from .base import FloatArray, PlantBase
+from .base import FloatArray, PlantBase, joint_names_or_default
+
+#: Joint names of :meth:`TwoLinkArm.paper` (the paper's wording); other arms get
+#: ``"joint1"``, ``"joint2"`` unless named.
+PAPER_JOINT_NAMES = ("base", "elbow")
 
 # Layout of the flat parameter vector used by the kernels.
 _P_P1, _P_P2, _P_P3 = 0, 1, 2
@@ -45,10 +51,20 @@ _P_V_SMOOTH = 9
 _P_TAU_MAX = 10  # two entries
 N_ARM_PARAMS = 12
 
+#: Offset of the two torque limits U_max (N m) in the flat parameter vector p
+#: (:meth:`TwoLinkArmParams.to_array`): ``p[TAU_MAX_OFFSET:TAU_MAX_OFFSET + 2]``.
+TAU_MAX_OFFSET = _P_TAU_MAX
+
 FRICTION_MODELS = ("karnopp", "smooth")
 
 # error_model="numpy": a float division by zero yields inf/nan (which the simulator
 # reports as divergence) instead of raising, so no zero test guards each division.
+
+
+@njit(cache=True, error_model="numpy")
+def arm_tau_max(p):
+    """The torque limits U_max (N m) in the flat parameter vector p: a view, shape (2,)."""
+    return p[_P_TAU_MAX:_P_TAU_MAX + 2]
 
 
 @njit(cache=True, error_model="numpy")
@@ -342,41 +358,108 @@ class TwoLinkArmParams:
 class TwoLinkArm(PlantBase):
     """The two-link direct-drive arm as a simulated plant (and as a nominal model).
 
+    Implements :class:`~nsmc.plants.base.Plant`, :class:`~nsmc.plants.base.NamedJoints`,
+    :class:`~nsmc.plants.base.InPlaceDynamics` (hence
+    :class:`~nsmc.plants.base.DynamicsModel`) and :class:`~nsmc.plants.base.VariantPlant`.
+
     Parameters
     ----------
     params : TwoLinkArmParams, optional
         Physical parameters; default :meth:`TwoLinkArmParams.paper`.
+    joint_names : sequence of 2 str, optional
+        Names of joint 1 and joint 2; default ``("joint1", "joint2")``. Every variant
+        (:meth:`with_params`, :meth:`with_payload`, :meth:`scaled`, :meth:`changed`,
+        :meth:`nominal_copy`) keeps them.
     """
 
     n_joints = 2
 
-    def __init__(self, params: TwoLinkArmParams | None = None) -> None:
+    def __init__(self, params: TwoLinkArmParams | None = None, *,
+                 joint_names: Sequence[str] | None = None) -> None:
         self.params = params if params is not None else TwoLinkArmParams.paper()
         self.p = self.params.to_array()
         self.tau_max = np.array(self.params.tau_max, dtype=float)
+        self.joint_names = joint_names  # validated by PlantBase
 
     def __repr__(self) -> str:
-        return f"TwoLinkArm({self.params!r})"
+        if self.joint_names == joint_names_or_default(None, 2):
+            return f"TwoLinkArm({self.params!r})"
+        return f"TwoLinkArm({self.params!r}, joint_names={self.joint_names!r})"
 
     @classmethod
     def paper(cls) -> TwoLinkArm:
-        return cls(TwoLinkArmParams.paper())
+        """The paper's arm (:meth:`TwoLinkArmParams.paper`), joints named "base", "elbow"."""
+        return cls(TwoLinkArmParams.paper(), joint_names=PAPER_JOINT_NAMES)
+
+    def _new(self, params: TwoLinkArmParams) -> TwoLinkArm:
+        return TwoLinkArm(params, joint_names=self.joint_names)
 
     def with_params(self, **changes: object) -> TwoLinkArm:
         """A new plant with some parameters replaced (e.g. ``coulomb=(5, 1)``)."""
-        return TwoLinkArm(replace(self.params, **changes))  # type: ignore[arg-type]
+        return self._new(replace(self.params, **changes))  # type: ignore[arg-type]
 
     def with_payload(self, mass: float) -> TwoLinkArm:
-        return TwoLinkArm(self.params.with_payload(mass))
+        """A new plant with a point mass (kg) added at the tip of link 2
+        (:meth:`TwoLinkArmParams.with_payload`)."""
+        return self._new(self.params.with_payload(mass))
 
     def scaled(self, factor: float) -> TwoLinkArm:
         """Inertia and friction parameters multiplied by ``factor`` (a model mismatch)."""
         pr = self.params
-        return TwoLinkArm(replace(
+        return self._new(replace(
             pr, p1=pr.p1 * factor, p2=pr.p2 * factor, p3=pr.p3 * factor,
             viscous=tuple(v * factor for v in pr.viscous),  # type: ignore[arg-type]
             coulomb=tuple(v * factor for v in pr.coulomb),  # type: ignore[arg-type]
         ))
+
+    # -- variants (nominal models, parameter changes) -----------------------------------
+    def nominal_copy(self, scale: float = 1.0) -> TwoLinkArm:
+        """A separate instance for a model-based controller's nominal model.
+
+        Parameters
+        ----------
+        scale : float
+            Factor (> 0) on p1, p2, p3 (so on M(q) and C) and on the viscous and
+            Coulomb coefficients (:meth:`scaled`); 1 gives an exact model.
+
+        Raises
+        ------
+        ConfigError
+            ``nominal_scale`` if ``scale`` is not a finite number > 0.
+        """
+        if not (_is_real(scale) and math.isfinite(scale) and scale > 0):
+            raise ConfigError("nominal_scale", scale, "a factor > 0")
+        return self.scaled(scale)
+
+    def changed(self, payload: float = 0.0, friction_scale: float = 1.0) -> TwoLinkArm:
+        """A new plant after a parameter change (this one is not modified).
+
+        Parameters
+        ----------
+        payload : float
+            Point mass added at the tip of link 2, kg (:meth:`TwoLinkArmParams.with_payload`;
+            a negative value removes part of a payload already carried).
+        friction_scale : float
+            Factor (>= 0) on the viscous and Coulomb coefficients.
+
+        Raises
+        ------
+        ConfigError
+            ``payload`` if it is not finite or would leave a negative payload;
+            ``friction_scale`` if it is not a finite number >= 0.
+        """
+        if not (_is_real(payload) and math.isfinite(payload)):
+            raise ConfigError("payload", payload, "a finite mass in kg")
+        if not (_is_real(friction_scale) and math.isfinite(friction_scale)
+                and friction_scale >= 0):
+            raise ConfigError("friction_scale", friction_scale, "a factor >= 0")
+        pr = self.params
+        new = self._new(pr.with_payload(payload) if payload else pr)
+        if friction_scale != 1.0:
+            # scaled from the original coefficients (with_payload leaves them alone)
+            new = new.with_params(viscous=tuple(v * friction_scale for v in pr.viscous),
+                                  coulomb=tuple(v * friction_scale for v in pr.coulomb))
+        return new
 
     # -- dynamics, Python face -------------------------------------------------------
     def mass_matrix(self, q: FloatArray) -> FloatArray:
@@ -432,3 +515,8 @@ class TwoLinkArm(PlantBase):
         x = np.concatenate([np.asarray(q, float), np.asarray(dq, float)])
         arm_rk4_step(self.p, x, np.asarray(tau, float), h)
         return x[:2], x[2:]
+
+
+def _is_real(x: object) -> bool:
+    """A real number (int or float, not bool): what a factor or a mass may be."""
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
