@@ -33,10 +33,10 @@ from nsmc.experiments.paper import (
     model_hyperparameters,
 )
 from nsmc.experiments.reproduce import reproduce
-from nsmc.plants import TwoLinkArm
-from nsmc.plots import chattering_names, envelope
 from nsmc.io import atomic_write_text, to_jsonable
 from nsmc.metrics import metric_names
+from nsmc.plants import TwoLinkArm
+from nsmc.plots import chattering_names, envelope
 from nsmc.report import metrics_csv, metrics_json, report_markdown
 from nsmc.sim import SimulationResult
 from nsmc.trajectories import paper_reference

@@ -173,7 +173,7 @@ def call_kernel(ref, *args):  # type: ignore[no-untyped-def]
     return ref.fn(*args)
 
 
-@overload(call_kernel, jit_options={"cache": True})
+@overload(call_kernel, jit_options={"cache": True})  # type: ignore[typeddict-unknown-key]
 def _call_kernel_impl(ref, *args):  # type: ignore[no-untyped-def]  # numba compares the
     # typing and implementation signatures literally: no annotations here
     if not isinstance(ref, KernelRefType):

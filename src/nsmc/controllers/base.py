@@ -94,6 +94,8 @@ class Controller(ABC):
     n_joints: int
     params_: np.ndarray | None
     state_: np.ndarray | None
+    _kernel: Any  # the registered compiled step (set by reset)
+    _fast: Any
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Controller:
         from .registry import spec_of

@@ -87,8 +87,8 @@ def check_params_live(c: Controller) -> None:
     """get_params reads the live attributes; clone() gives an equal, separate
     controller whose steps equal the original's."""
     params = c.get_params()
-    for k, v in params.items():
-        assert getattr(c, k) is v, f"get_params()[{k!r}] is not the attribute {k}"
+    for key, value in params.items():
+        assert getattr(c, key) is value, f"get_params()[{key!r}] is not the attribute {key}"
     twin = c.clone()
     assert twin is not c and repr(twin.get_params()) == repr(params), "clone differs"
     m = int(c.n_joints)

@@ -53,7 +53,7 @@ class ControllerSpec:
     """
 
     kind: str
-    cls: type
+    cls: type[Any]
     kernel: Any
     fast_step: Any = None
     reference: Callable[..., Any] | None = None
@@ -72,18 +72,18 @@ class Preset:
     """
 
     name: str
-    cls: type
+    cls: type[Any]
     build: Callable[..., Any]
     description: str = ""
 
 
-_BY_CLASS: dict[type, ControllerSpec] = {}
+_BY_CLASS: dict[type[Any], ControllerSpec] = {}
 _PRESETS: dict[str, Preset] = {}
 
 
 def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
                         reference: Callable[..., Any] | None = None,
-                        preset: bool = True) -> Callable[[type], type]:
+                        preset: bool = True) -> Callable[[type[Any]], type[Any]]:
     """Class decorator registering a controller and its compiled step.
 
     Parameters
@@ -102,7 +102,7 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
     if not (isinstance(kind, str) and kind.isidentifier()):
         raise ValueError(f"controller kind {kind!r} must be an identifier")
 
-    def decorate(cls: type) -> type:
+    def decorate(cls: type[Any]) -> type[Any]:
         for other in _BY_CLASS.values():
             if other.kind == kind and other.cls.__qualname__ != cls.__qualname__:
                 raise ValueError(f"controller kind {kind!r} is already registered by "
@@ -116,7 +116,7 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
     return decorate
 
 
-def register_preset(name: str, cls: type, build: Callable[..., Any],
+def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
                     description: str = "") -> None:
     """Register ``name`` as a config kind building a ``cls`` for a plant:
     ``build(plant, Ts, **hyper)``."""
@@ -125,11 +125,11 @@ def register_preset(name: str, cls: type, build: Callable[..., Any],
     _PRESETS[name] = Preset(name, cls, build, description)
 
 
-def _first_line(cls: type) -> str:
+def _first_line(cls: type[Any]) -> str:
     return (inspect.getdoc(cls) or cls.__name__).splitlines()[0]
 
 
-def spec_of(cls: type) -> ControllerSpec | None:
+def spec_of(cls: type[Any]) -> ControllerSpec | None:
     """The registration of ``cls`` or of its nearest registered base class."""
     for c in cls.__mro__:
         spec = _BY_CLASS.get(c)

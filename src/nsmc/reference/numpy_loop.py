@@ -301,7 +301,7 @@ REFERENCES: dict[str, Any] = {
 def make_controller(controller: Any, seed: int | None = 0) -> NSMCReference | SMCReference:
     """The numpy counterpart of a library controller, by its registered kind (those in
     :data:`REFERENCES`)."""
-    build = REFERENCES.get(getattr(controller, "kind", None))
+    build = REFERENCES.get(str(getattr(controller, "kind", "")))
     if build is None:
         raise ConfigError("reference.controller", type(controller).__name__,
                           f"a controller of kind {' or '.join(REFERENCES)}")

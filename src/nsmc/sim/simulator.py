@@ -22,7 +22,7 @@ whenever it applies.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -252,11 +252,12 @@ def simulate(
     if use_compiled:
         spec = spec_of(type(controller))
         assert spec is not None
-        change = opts.change_plant if opts.change_plant is not None else plant
-        nominal = getattr(controller, "nominal", None)
+        arm = cast(TwoLinkArm, plant)  # _compiled_applies checked the types
+        change = cast(TwoLinkArm, opts.change_plant) if opts.change_plant is not None else arm
+        nominal = cast(TwoLinkArm, getattr(controller, "nominal", None))
         pn = nominal.p if controller.needs_model else np.zeros(N_ARM_PARAMS)
         status, n_run = arm_closed_loop(
-            plant.p, change.p, np.asarray(plant.tau_max, float),
+            arm.p, change.p, np.asarray(plant.tau_max, float),
             np.asarray(change.tau_max, float), k_change, loop_ref(spec), controller.params_,
             controller.state_, pn, controller.needs_model, t, qd, dqd, ddqd, dist,
             opts.disturbance is not None, noise, noise.shape[0] > 1, opts.Ts, opts.substeps,
@@ -453,7 +454,8 @@ def simulate_batch(
     cp = np.stack(params)
     cs = np.stack(states)
     needs_model = ctrl_list[0].needs_model
-    pn = np.stack([c.nominal.p if needs_model else np.zeros(N_ARM_PARAMS) for c in ctrl_list])
+    pn = np.stack([cast(Any, c).nominal.p if needs_model else np.zeros(N_ARM_PARAMS)
+                   for c in ctrl_list])
     pp = np.stack([p.p for p in plant_list])
     tau1 = np.stack([np.asarray(p.tau_max, float) for p in plant_list])
     if change_plants is not None:
