@@ -41,11 +41,12 @@ def _resolve(importer: str, is_package: bool, node: ast.ImportFrom) -> str:
     return ".".join(base + ([node.module] if node.module else []))
 
 
-def _imports(importer: str) -> list[tuple[str, str | None]]:
-    """(module, imported name or None) of every import in ``importer``."""
-    is_package, tree = MODULES[importer]
+def _imports(importer: str, tree: ast.AST | None = None) -> list[tuple[str, str | None]]:
+    """(module, imported name or None) of every import in ``importer`` (or in ``tree``
+    read as if it were that module's source)."""
+    is_package, own = MODULES[importer]
     out: list[tuple[str, str | None]] = []
-    for node in ast.walk(tree):
+    for node in ast.walk(own if tree is None else tree):
         if isinstance(node, ast.Import):
             out += [(a.name, None) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -56,43 +57,83 @@ def _imports(importer: str) -> list[tuple[str, str | None]]:
     return out
 
 
-def _deps(importer: str) -> set[str]:
+def _deps(importer: str, tree: ast.AST | None = None) -> set[str]:
     """The nsmc modules ``importer`` imports (a package import counts as its __init__)."""
-    return {m for m, _ in _imports(importer) if m in MODULES and m != importer}
+    return {m for m, _ in _imports(importer, tree) if m in MODULES and m != importer}
 
 
-def test_no_private_name_is_imported_across_modules():
-    bad = [(imp, mod, name) for imp in MODULES for mod, name in _imports(imp)
-           if mod in MODULES and mod != imp and name and name.startswith("_")
-           and not name.startswith("__")]
-    assert not bad, bad
+def _private_imports(importer: str, tree: ast.AST | None = None) -> set[tuple[str, str]]:
+    return {(mod, name) for mod, name in _imports(importer, tree)
+            if mod in MODULES and mod != importer and name and name.startswith("_")
+            and not name.startswith("__")}
 
 
-def test_the_import_graph_has_no_cycle():
+def _graph() -> dict[str, set[str]]:
     graph = {m: _deps(m) for m in MODULES}
-    # a package's __init__ re-exports its modules: an edge into a package stands for
-    # an edge into the module that defines the name, so skip package -> own child edges
+    # a package's __init__ re-exports its own modules: not an edge of a cycle
     for m, (is_package, _) in MODULES.items():
         if is_package:
             graph[m] = {d for d in graph[m] if not d.startswith(m + ".")}
-    state: dict[str, int] = {}
-    cycles: list[list[str]] = []
-
-    def visit(node: str, path: list[str]) -> None:
-        state[node] = 1
-        for d in sorted(graph[node]):
-            if state.get(d) == 1:
-                cycles.append(path[path.index(d):] + [d] if d in path else [node, d])
-            elif d not in state:
-                visit(d, path + [d])
-        state[node] = 2
-
-    for m in sorted(graph):
-        if m not in state:
-            visit(m, [m])
-    assert not cycles, cycles
+    return graph
 
 
+def _find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """Modules that import each other in a circle, or None (depth-first search)."""
+    done: set[str] = set()
+    on_path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        if node in on_path:
+            return on_path[on_path.index(node):] + [node]
+        if node in done:
+            return None
+        on_path.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            cycle = visit(nxt)
+            if cycle:
+                return cycle
+        on_path.pop()
+        done.add(node)
+        return None
+
+    for node in sorted(graph):
+        cycle = visit(node)
+        if cycle:
+            return cycle
+    return None
+
+
+def test_no_private_name_is_imported_across_modules():
+    bad = {m: sorted(_private_imports(m)) for m in MODULES if _private_imports(m)}
+    assert not bad, bad
+
+
+def test_the_private_import_check_sees_the_old_shapes():
+    """What the check would have caught: private names the package used to import."""
+    old = ast.parse("from .pinocchio_plant import _joint_vector\n"
+                    "from ..plants.two_link import _P_TAU_MAX, arm_bias\n")
+    assert _private_imports("nsmc.plants.mujoco_plant", old) == {
+        ("nsmc.plants.pinocchio_plant", "_joint_vector"),
+        ("nsmc.plants.two_link", "_P_TAU_MAX")}
+
+
+def test_the_import_graph_has_no_cycle():
+    cycle = _find_cycle(_graph())
+    assert cycle is None, "import cycle: " + " -> ".join(cycle or [])
+
+
+def test_the_cycle_check_sees_a_cycle_made_by_a_lazy_import():
+    """A function-level import back into the importer (the mujoco_plant <-> robots shape
+    this package used to have) is an edge, and the search reports the cycle."""
+    graph = _graph()
+    tree = ast.parse("def two_link_arm():\n    from .mujoco_plant import MujocoPlant\n")
+    graph["nsmc.plants.two_link_geometry"] |= _deps("nsmc.plants.two_link_geometry", tree)
+    graph["nsmc.plants.mujoco_plant"].add("nsmc.plants.two_link_geometry")
+    assert _find_cycle(graph) is not None
+
+
+# the capability protocols (typing only, no plant) may be imported by any part
+PROTOCOLS = {"nsmc.plants.base"}
 FORBIDDEN = [
     # (modules under this prefix, must not import modules under these prefixes)
     ("nsmc.controllers", ("nsmc.plants", "nsmc.sim", "nsmc.experiments", "nsmc.metrics",
@@ -113,7 +154,8 @@ FORBIDDEN = [
 @pytest.mark.parametrize(("prefix", "forbidden"), FORBIDDEN, ids=[f[0] for f in FORBIDDEN])
 def test_data_flows_one_way(prefix, forbidden):
     bad = sorted((m, d) for m in MODULES if m == prefix or m.startswith(prefix + ".")
-                 for d in _deps(m) if any(d == f or d.startswith(f + ".") for f in forbidden))
+                 for d in _deps(m) if any(d == f or d.startswith(f + ".") for f in forbidden)
+                 and d not in PROTOCOLS)
     assert not bad, bad
 
 

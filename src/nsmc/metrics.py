@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConfigError
+from .plants.base import DynamicsModel
 from .sim.result import SimulationResult
 
 FloatArray = NDArray[np.float64]
@@ -442,7 +443,7 @@ def _gains(result: SimulationResult, sl: slice, plant: Any) -> FloatArray:
     if G is None or np.asarray(G).shape != (N, m, 2 * m):
         raise ConfigError("result.diagnostics", sorted(result.diagnostics),
                           f"a result with 'G' diagnostics of shape ({N}, {m}, {2 * m})")
-    if plant is None or not (hasattr(plant, "mass_matrix") and hasattr(plant, "bias")):
+    if not isinstance(plant, DynamicsModel):
         raise ConfigError("plant", plant, "a model with mass_matrix(q) and bias(q, dq)")
     if int(getattr(plant, "n_joints", m)) != m:
         raise ConfigError("plant", plant, f"a model with {m} joints (the result's)")

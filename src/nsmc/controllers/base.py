@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import ConfigError, real_array
 from ..io import atomic_path, to_jsonable
+from ..plants.base import DynamicsModel, InPlaceDynamics, VariantPlant  # protocols only
 from .layout import StateLayout
 
 FloatArray = np.ndarray
@@ -96,6 +97,7 @@ class Controller(ABC):
     state_: np.ndarray | None
     _kernel: Any  # the registered compiled step (set by reset)
     _fast: Any
+    _in_place: bool  # the nominal model fills M and h in place (InPlaceDynamics)
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Controller:
         from .registry import spec_of
@@ -197,6 +199,8 @@ class Controller(ABC):
         spec = spec_of(type(self))
         self._kernel = spec.kernel if spec is not None else None
         self._fast = spec.fast_step if spec is not None else None
+        # decided once here: a runtime protocol check costs microseconds per step
+        self._in_place = isinstance(getattr(self, "nominal", None), InPlaceDynamics)
         return self
 
     def _ensure(self) -> None:
@@ -211,7 +215,7 @@ class Controller(ABC):
         compiled two-link arm) writes straight into the buffers: no allocation.
         """
         nominal: Any = getattr(self, "nominal", None)
-        if hasattr(nominal, "mass_matrix_into"):
+        if self._in_place:
             nominal.mass_matrix_into(q, self._M)
             nominal.bias_into(q, dq, self._h)
             return
@@ -349,7 +353,7 @@ def nominal_model(plant: Any, scale: float = 1.0) -> Any:
     if not (isinstance(scale, int | float) and not isinstance(scale, bool)
             and np.isfinite(scale) and scale > 0):
         raise ConfigError("controller.nominal_scale", scale, "a factor > 0")
-    if not hasattr(plant, "nominal_copy"):
+    if not isinstance(plant, VariantPlant):
         raise ConfigError("controller.kind", "model-based",
                           f"a plant that can provide a nominal model (nominal_copy), not "
                           f"{type(plant).__name__}")
@@ -359,7 +363,7 @@ def nominal_model(plant: Any, scale: float = 1.0) -> Any:
 def check_nominal(name: str, nominal: Any, m: int) -> None:
     """ConfigError ``<name>.nominal`` unless a model with ``mass_matrix``/``bias`` of m
     joints."""
-    if nominal is None or not (hasattr(nominal, "mass_matrix") and hasattr(nominal, "bias")):
+    if not isinstance(nominal, DynamicsModel):
         raise ConfigError(f"{name}.nominal", nominal,
                           "a nominal model with mass_matrix(q) and bias(q, dq)")
     if int(getattr(nominal, "n_joints", m)) != m:

@@ -52,7 +52,7 @@ import numpy as np
 
 from ..controllers.registry import build_controller, preset
 from ..errors import ConfigError
-from ..plants import TwoLinkArm, TwoLinkArmParams
+from ..plants import TwoLinkArm, TwoLinkArmParams, VariantPlant
 from ..sim import SimOptions
 from ..trajectories import reference_from_dict
 from .pipeline import Scenario
@@ -315,7 +315,7 @@ def _changed_plant(cfg: dict[str, Any], plant: Any) -> tuple[float | None, Any]:
     payload = _number(cfg, "payload", 0.0, "change", "a mass in kg")
     fscale = _number(cfg, "friction_scale", 1.0, "change", "a factor >= 0", lambda v: v >= 0)
     _no_extra(cfg, "change", ["time", "payload", "friction_scale"])
-    if not hasattr(plant, "changed"):
+    if not isinstance(plant, VariantPlant):
         raise ConfigError("change", cfg,
                           f"a plant that supports changes (not {type(plant).__name__})")
     try:
