@@ -21,7 +21,6 @@ COMMANDS = [
     "nsmc.experiments.run_config",
     "nsmc.experiments.open_points",
     "nsmc.experiments.sweep",
-    "nsmc.bench",
 ]
 
 

@@ -50,6 +50,27 @@ def final_cycle(period: float, t_end: float) -> tuple[float, float]:
     return (0.8 * t_end, t_end)
 
 
+@dataclass(frozen=True)
+class ReferenceBounds:
+    """Per-joint maxima of a reference's |q_d| (rad), |q_d'| (rad/s), |q_d''| (rad/s^2),
+    what a controller's sizing rule may know of the task."""
+
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+
+
+def reference_bounds(reference: Any, horizon: float = 20.0, Ts: float = 1e-3
+                     ) -> ReferenceBounds:
+    """Maxima of |q_d|, |q_d'|, |q_d''| per joint over one period of ``reference`` (or
+    ``horizon`` s if it does not repeat), sampled every ``Ts`` s."""
+    period = float(getattr(reference, "period", float("inf")))
+    span = period if math.isfinite(period) and period > 0 else horizon
+    t = np.arange(int(math.ceil(span / Ts)) + 1) * Ts
+    qd, dqd, ddqd = (np.abs(np.asarray(a, float)) for a in reference.evaluate(t))
+    return ReferenceBounds(q=qd.max(axis=0), dq=dqd.max(axis=0), ddq=ddqd.max(axis=0))
+
+
 class Reference(Protocol):
     # read-only: the frozen references expose it as a property
     @property

@@ -147,9 +147,13 @@ class Controller(ABC):
         return type(self)(**kw)
 
     @classmethod
-    def build_for(cls, plant: Any, Ts: float, /, *, nominal_scale: float = 1.0,
-                  **hyper: Any) -> Controller:
+    def build_for(cls, plant: Any, Ts: float, /, *, reference: Any = None,
+                  nominal_scale: float = 1.0, **hyper: Any) -> Controller:
         """The default preset: this controller for ``plant`` at sample time ``Ts`` (s).
+
+        A subclass overrides this with its sizing rule, from what a user knows: the
+        plant's torque limits, the ``reference``'s maxima, the sample time (and a
+        nominal model for a model-based controller); the default uses none of them.
 
         ``n_joints`` comes from the plant and ``Ts`` from the loop where the constructor
         takes them; a model-based controller gets ``plant.nominal_copy(nominal_scale)``

@@ -615,11 +615,15 @@ def _sized(plant: Any, Ts: float, preset: dict[str, Any], hyper: dict[str, Any])
     return NSMC(**kw)
 
 
-register_preset("nsmc", NSMC, lambda plant, Ts, /, **hyper: _sized(plant, Ts, {}, hyper),
+def _preset(overrides: dict[str, Any]) -> Any:
+    def build(plant: Any, Ts: float, /, reference: Any = None, **hyper: Any) -> NSMC:
+        return _sized(plant, Ts, overrides, hyper)
+    return build
+
+
+register_preset("nsmc", NSMC, _preset({}),
                 description="NSMC, the faithful form (NSMC.paper())")
-register_preset("nsmc_recommended", NSMC,
-                lambda plant, Ts, /, **hyper: _sized(plant, Ts, RECOMMENDED_OVERRIDES, hyper),
+register_preset("nsmc_recommended", NSMC, _preset(RECOMMENDED_OVERRIDES),
                 description="NSMC, the recommended preset (NSMC.recommended())")
-register_preset("smc_model_free", NSMC,
-                lambda plant, Ts, /, **hyper: _sized(plant, Ts, MODEL_FREE, hyper),
+register_preset("smc_model_free", NSMC, _preset(MODEL_FREE),
                 description="U = K h(G E), fixed gains, no model (NSMC.model_free())")

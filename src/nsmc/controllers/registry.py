@@ -67,8 +67,11 @@ class ControllerSpec:
 class Preset:
     """A named way to build a controller for a plant (a config ``kind``).
 
-    ``build(plant, Ts, **hyper)`` returns an unreset controller; ``hyper`` are the
-    config's other keys, checked against ``cls``'s constructor by the caller.
+    ``build(plant, Ts, reference=..., **hyper)`` returns an unreset controller sized
+    for ``plant`` (its torque limits; a nominal model only for model-based ones) and
+    the task ``reference`` (its maxima, :func:`nsmc.trajectories.reference_bounds`;
+    may be None); ``hyper`` are the config's other keys, checked against ``cls``'s
+    constructor by the caller.
     """
 
     name: str
@@ -119,7 +122,7 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
 def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
                     description: str = "") -> None:
     """Register ``name`` as a config kind building a ``cls`` for a plant:
-    ``build(plant, Ts, **hyper)``."""
+    ``build(plant, Ts, reference=..., **hyper)`` (see :class:`Preset`)."""
     if not (isinstance(name, str) and name.isidentifier()):
         raise ValueError(f"preset name {name!r} must be an identifier")
     _PRESETS[name] = Preset(name, cls, build, description)
@@ -156,10 +159,12 @@ def preset(name: Any) -> Preset:
     return p
 
 
-def build_controller(name: str, plant: Any, Ts: float, /, **hyper: Any) -> Any:
-    """Build preset ``name`` for ``plant`` at sample time ``Ts`` (s), with config
-    overrides ``hyper`` (plus ``nominal_scale`` for model-based controllers); unknown
-    keys raise ConfigError naming them."""
+def build_controller(name: str, plant: Any, Ts: float, /, reference: Any = None,
+                     **hyper: Any) -> Any:
+    """Build preset ``name`` for ``plant`` at sample time ``Ts`` (s) and the task
+    ``reference`` (its maxima may size the gains; None: the preset's defaults), with
+    config overrides ``hyper`` (plus ``nominal_scale`` for model-based controllers);
+    unknown keys raise ConfigError naming them."""
     p = preset(name)
     known = [k for k in p.cls.param_names() if k not in ("nominal", "n_joints")]
     extra = ["nominal_scale"] if p.cls.needs_model else []
@@ -167,4 +172,4 @@ def build_controller(name: str, plant: Any, Ts: float, /, **hyper: Any) -> Any:
         if k not in known and k not in extra:
             raise ConfigError(f"controller.{k}", v,
                               f"a known key: {', '.join(['kind', *extra, *known])}")
-    return p.build(plant, Ts, **hyper)
+    return p.build(plant, Ts, reference=reference, **hyper)

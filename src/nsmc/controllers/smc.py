@@ -95,8 +95,8 @@ class SMC(Controller):
                     phi=phi)
 
     @classmethod
-    def build_for(cls, plant: Any, Ts: float, /, *, nominal_scale: float = 1.0,
-                  **hyper: Any) -> SMC:
+    def build_for(cls, plant: Any, Ts: float, /, *, reference: Any = None,
+                  nominal_scale: float = 1.0, **hyper: Any) -> SMC:
         """For a two-joint plant the paper's G and K; for m joints each joint gets the
         paper base joint's surface (S_i = 20 e_i + e_i') and K = 0.8 diag(tau_max) (the
         paper's 400 / 500 N m), unless given."""

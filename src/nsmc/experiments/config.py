@@ -235,7 +235,7 @@ def _mujoco(cfg: dict[str, Any], base: Path) -> Any:
     return MujocoPlant.from_xml(str(path))
 
 
-def _controller(cfg: dict[str, Any], plant: Any, Ts: float) -> Any:
+def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = None) -> Any:
     """The controller of a config: a registered preset (``kind``) built for the plant,
     with the config's other keys as hyperparameters."""
     cfg = dict(cfg)
@@ -262,7 +262,7 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float) -> Any:
                 raise ConfigError(f"controller.{k}", v,
                                   "numbers: a list, or a list of equal-length rows") from None
     try:
-        c = build_controller(kind, plant, Ts, **cfg)
+        c = build_controller(kind, plant, Ts, reference=reference, **cfg)
     except TypeError as exc:
         raise ConfigError("controller", sorted(cfg), f"hyperparameters of {kind} ({exc})") \
             from None
@@ -367,7 +367,7 @@ def scenario_from_dict(cfg: dict[str, Any], base: Path = Path("."),
     reference = reference_from_dict(ref_cfg)
     if int(reference.n_joints) != m:
         raise ConfigError("reference", ref_cfg, f"a reference for {m} joints")
-    controller = _controller(cfg.get("controller", {}), plant, options.Ts)
+    controller = _controller(cfg.get("controller", {}), plant, options.Ts, reference)
     run = dict(cfg.get("run", {}))
     duration = _number(run, "duration", 20.0, "run", "a duration > 0 (s)", lambda v: v > 0)
     seed = _take(run, "seed", 0, _seed, "run", "an integer >= 0")

@@ -175,7 +175,7 @@ class PaperScenario:
         if name == "nsmc_recommended":
             return NSMC.recommended(Ts=self.Ts)
         if name in presets():  # any other registered controller, by its own sizing rule
-            return build_controller(name, self.plant(), self.Ts)
+            return build_controller(name, self.plant(), self.Ts, reference=self.reference())
         raise ConfigError("controller", name, f"one of {', '.join(controller_names())}")
 
     def final_window(self) -> tuple[float, float]:
