@@ -104,7 +104,7 @@ def test_example_configs_run_end_to_end(name, tmp_path):
 
 @pytest.mark.parametrize("text, field", [
     ('[plant]\nkind = "scara9000"\n', "plant.kind"),
-    ('[controller]\nkind = "nsmc"\nmu = -1.0\n', "nsmc.mu"),
+    ('[controller]\nkind = "nsmc"\nmu = -1.0\n', "controller.mu"),
     ('[controller]\nkind = "nsmc"\nwrong_key = 1\n', "controller"),
     ('[sim]\nTs = 0.0\n', "sim.Ts"),
     ('[sim]\nframe_rate = 3\n', "sim.frame_rate"),

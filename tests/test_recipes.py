@@ -126,7 +126,7 @@ def test_a_bad_hyperparameter_of_the_new_controller_is_a_config_error(tmp_path, 
     cfg = tmp_path / "bad.toml"
     cfg.write_text('[controller]\nkind = "toy_pid"\nKp = "high"\n')
     assert main(["run", str(cfg), "--out", str(tmp_path / "o")]) == 2
-    assert capsys.readouterr().err.startswith("nsmc: error: toy_pid.Kp = 'high'")
+    assert capsys.readouterr().err.startswith("nsmc: error: controller.Kp = 'high'")
 
 
 # --- recipe 2: a plant ---------------------------------------------------------------------

@@ -73,7 +73,7 @@ def test_distributed_scheduler_address(tmp_path):
     ({}, "sweep"),
     ({"controller.mu": []}, "sweep.controller.mu"),
     ({"mu": [0.1]}, "sweep.mu"),
-    ({"controller.mu": [-1.0]}, "nsmc.mu"),
+    ({"controller.mu": [-1.0]}, "controller.mu"),
 ])
 def test_bad_sweeps_are_rejected_before_running(sweep, field, tmp_path):
     with pytest.raises(ConfigError) as exc:

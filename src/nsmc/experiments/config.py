@@ -263,10 +263,17 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
                                   "numbers: a list, or a list of equal-length rows") from None
     try:
         c = build_controller(kind, plant, Ts, reference=reference, **cfg)
+        c.reset(0)  # validates hyperparameters now, with field names
     except TypeError as exc:
         raise ConfigError("controller", sorted(cfg), f"hyperparameters of {kind} ({exc})") \
             from None
-    c.reset(0)  # validates hyperparameters now, with field names
+    except ConfigError as exc:
+        # a controller names its fields "<its name>.<field>"; a config calls them
+        # "controller.<field>"
+        head, _, rest = exc.field.partition(".")
+        if rest and head != "controller":
+            raise ConfigError(f"controller.{rest}", exc.value, exc.allowed) from None
+        raise
     return c
 
 
