@@ -46,13 +46,26 @@ STATUS_BOUND = 2
 STATUS_BAD_TORQUE = 3
 
 
+VELOCITY_SENSED = 0  # the true velocity plus noise
+VELOCITY_BACKWARD_DIFFERENCE = 1
+VELOCITY_LEVANT = 2
+# Levant's first-order robust exact differentiator, gains of Levant (1998):
+# z0' = -LEVANT_L1 L^(1/2) |z0 - f|^(1/2) sign(z0 - f) + z1,  z1' = -LEVANT_L0 L sign(z0 - f)
+LEVANT_L1 = 1.5
+LEVANT_L0 = 1.1
+
+
 @kernel
-def sense(k, x, m, quant, vel_from_pos, Ts, noise_row, use_noise, qm_prev, qm, dqm):
+def sense(k, x, m, quant, vel_mode, Ts, noise_row, use_noise, qm_prev, qm, dqm, lev_L, est):
     """Measured q, q' at sample k from the true state x = [q, q'] (in place).
 
-    Positions are quantised (quant > 0) and get noise; velocities are the backward
-    difference of measured positions (vel_from_pos, k > 0) or the true velocity plus
-    noise. ``qm_prev`` must hold the previous measured position and is updated.
+    Positions are quantised (quant > 0) and get noise. Velocities (``vel_mode``): the
+    true velocity plus noise; the backward difference of measured positions; or
+    Levant's robust exact differentiator of measured positions with Lipschitz bound
+    ``lev_L`` (rad/s^2, a bound on |q''|), its state est = [z0 (m), z1 (m)] advanced by
+    one explicit Euler step of Ts per sample. At k = 0 no earlier sample exists: the
+    sensed velocity is used (and starts the differentiator at z0 = q, z1 = it).
+    ``qm_prev`` must hold the previous measured position and is updated.
     """
     for i in range(m):
         qi = x[i]
@@ -62,10 +75,20 @@ def sense(k, x, m, quant, vel_from_pos, Ts, noise_row, use_noise, qm_prev, qm, d
             qi += noise_row[i]
         qm[i] = qi
     for i in range(m):
-        if vel_from_pos and k > 0:
+        if vel_mode == VELOCITY_BACKWARD_DIFFERENCE and k > 0:
             dqm[i] = (qm[i] - qm_prev[i]) / Ts
+        elif vel_mode == VELOCITY_LEVANT and k > 0:
+            e = est[i] - qm[i]
+            se = 1.0 if e > 0.0 else (-1.0 if e < 0.0 else 0.0)
+            v0 = -LEVANT_L1 * math.sqrt(lev_L) * math.sqrt(abs(e)) * se + est[m + i]
+            est[i] += Ts * v0
+            est[m + i] -= Ts * LEVANT_L0 * lev_L * se
+            dqm[i] = est[m + i]
         else:
             dqm[i] = x[m + i] + (noise_row[m + i] if use_noise else 0.0)
+            if vel_mode == VELOCITY_LEVANT:
+                est[i] = qm[i]
+                est[m + i] = dqm[i]
         qm_prev[i] = qm[i]
 
 
@@ -117,7 +140,7 @@ def record_sample(k, x, applied, tau_cmd, qm, dqm, diag, out_q, out_dq, out_u, o
 @kernel
 def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, needs_model, ts,
                     qd, dqd, ddqd, dist, use_dist, noise, use_noise, Ts, substeps, delay,
-                    quant, vel_from_pos, saturate, max_q, max_dq, x, k0, mem, record,
+                    quant, vel_mode, lev_L, saturate, max_q, max_dq, x, k0, mem, record,
                     k_stat, out_q, out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag,
                     out_stat):
     """Run N = qd.shape[0] samples of the arm under the controller step ``ref`` with
@@ -126,8 +149,9 @@ def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, need
     ts (N,) are the sample times (the same array the Python loop uses). x (4,) is the
     initial state and is advanced in place; pp, tau_max1 (pp2, tau_max2 from sample
     k_change on) the plant's parameters and torque limits. k0 is the index of the
-    first sample since the run began and mem (4,) = [delayed command, previous measured
-    position] the loop's memories, updated in place (for exact continuation). With
+    first sample since the run began and mem (4m,) = [delayed command, previous measured
+    position, velocity estimator state (2m)] the loop's memories, updated in place (for
+    exact continuation). With
     record = 1 sample k is written to row k of the out_* arrays; with record = 0 only
     row 0 is used (the last sample) and out_stat accumulates sum_k>=k_stat (q_d - q)^2
     per joint followed by the sample count. Returns (status, number of samples run).
@@ -141,9 +165,12 @@ def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, need
     qm = np.zeros(m)
     dqm = np.zeros(m)
     qm_prev = np.zeros(m)
+    est = np.zeros(2 * m)
     for i in range(m):
         u_prev[i] = mem[i]
         qm_prev[i] = mem[m + i]
+        est[i] = mem[2 * m + i]
+        est[m + i] = mem[3 * m + i]
     M = np.zeros((m, m))
     h = np.zeros(m)
     diag = np.zeros(out_diag.shape[-1])
@@ -156,8 +183,8 @@ def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, need
         if k == k_change:
             p = pp2
             tau_max = tau_max2
-        sense(k0 + k, x, m, quant, vel_from_pos, Ts, noise[k if use_noise else 0], use_noise,
-              qm_prev, qm, dqm)
+        sense(k0 + k, x, m, quant, vel_mode, Ts, noise[k if use_noise else 0], use_noise,
+              qm_prev, qm, dqm, lev_L, est)
         if needs_model:
             arm_mass_matrix(pn, qm, M)
             arm_bias(pn, qm, dqm, h)
@@ -188,15 +215,17 @@ def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, need
     for i in range(m):
         mem[i] = u_prev[i]
         mem[m + i] = qm_prev[i]
+        mem[2 * m + i] = est[i]
+        mem[3 * m + i] = est[m + i]
     return status, k_run
 
 
 @kernel(parallel=True)
 def arm_closed_loop_batch(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn,
                           needs_model, ts, qd, dqd, ddqd, dist, use_dist, noise, use_noise,
-                          Ts, substeps, delay, quant, vel_from_pos, saturate, max_q, max_dq,
-                          x, k0, mem, record, k_stat, out_q, out_dq, out_u, out_ucmd, out_qm,
-                          out_dqm, out_diag, out_stat, out_status, out_nrun):
+                          Ts, substeps, delay, quant, vel_mode, lev_L, saturate, max_q,
+                          max_dq, x, k0, mem, record, k_stat, out_q, out_dq, out_u, out_ucmd,
+                          out_qm, out_dqm, out_diag, out_stat, out_status, out_nrun):
     """The single-run loop over a leading batch axis (prange over runs).
 
     Per-run arrays carry a leading axis B: pp, pp2, tau_max1, tau_max2, cp, cs, pn, x,
@@ -208,7 +237,7 @@ def arm_closed_loop_batch(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn
         st, nr = arm_closed_loop(
             pp[b], pp2[b], tau_max1[b], tau_max2[b], k_change, ref, cp[b], cs[b], pn[b],
             needs_model, ts, qd, dqd, ddqd, dist[b], use_dist, noise[b], use_noise, Ts,
-            substeps, delay, quant, vel_from_pos, saturate, max_q, max_dq, x[b], k0, mem[b],
+            substeps, delay, quant, vel_mode, lev_L, saturate, max_q, max_dq, x[b], k0, mem[b],
             record, k_stat, out_q[b], out_dq[b], out_u[b], out_ucmd[b], out_qm[b],
             out_dqm[b], out_diag[b], out_stat[b])
         out_status[b] = st

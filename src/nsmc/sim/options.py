@@ -10,6 +10,9 @@ import numpy as np
 
 from ..errors import ConfigError
 
+#: velocity estimators, in the order of the loop's codes (nsmc.sim.loop.VELOCITY_*)
+VELOCITY_ESTIMATORS = ("sensed", "backward_difference", "levant")
+
 
 def _is_int(x: Any) -> bool:
     return isinstance(x, int | np.integer) and not isinstance(x, bool | np.bool_)
@@ -37,7 +40,18 @@ class SimOptions:
         Position quantisation, counts per revolution (None: exact positions).
     velocity_from_position : bool
         Measured velocity = backward difference of the measured position / Ts (the first
-        sample uses the true velocity, as no earlier sample exists).
+        sample uses the true velocity, as no earlier sample exists). The same as
+        ``velocity_estimator = "backward_difference"``.
+    velocity_estimator : {"sensed", "backward_difference", "levant"} or None
+        How the controller's velocity is obtained: the true velocity plus ``noise_dq``
+        (a tachometer); the backward difference of measured positions; or Levant's
+        robust exact differentiator of measured positions (Levant, Automatica 34
+        (1998)), which is far less sensitive to encoder quantisation. None: from
+        ``velocity_from_position``.
+    levant_lipschitz : float
+        L of the Levant differentiator: a bound on |q''| of the motion, rad/s^2 (its
+        convergence time scales as 1/L, its error under quantisation eps as
+        sqrt(eps L)).
     noise_q, noise_dq : float
         Standard deviation of Gaussian noise added to measured positions (rad) and
         velocities (rad/s).
@@ -63,6 +77,8 @@ class SimOptions:
     delay: bool = False
     encoder_counts: int | None = None
     velocity_from_position: bool = False
+    velocity_estimator: str | None = None
+    levant_lipschitz: float = 100.0
     noise_q: float = 0.0
     noise_dq: float = 0.0
     noise_seed: int = 0
@@ -86,6 +102,18 @@ class SimOptions:
             v = getattr(self, name)
             if not isinstance(v, bool | np.bool_):
                 raise ConfigError(f"sim.{name}", v, "true or false")
+        if self.velocity_estimator is not None:
+            if self.velocity_estimator not in VELOCITY_ESTIMATORS:
+                raise ConfigError("sim.velocity_estimator", self.velocity_estimator,
+                                  f"one of {VELOCITY_ESTIMATORS}")
+            if self.velocity_from_position and self.velocity_estimator == "sensed":
+                raise ConfigError("sim.velocity_estimator", self.velocity_estimator,
+                                  "an estimator from positions, as velocity_from_position "
+                                  "is true (or leave one of them out)")
+        if not (_is_real(self.levant_lipschitz) and np.isfinite(self.levant_lipschitz)
+                and self.levant_lipschitz > 0):
+            raise ConfigError("sim.levant_lipschitz", self.levant_lipschitz,
+                              "a bound on |q''| > 0 (rad/s^2)")
         for name in ("noise_q", "noise_dq"):
             v = getattr(self, name)
             if not (_is_real(v) and np.isfinite(v) and v >= 0):
@@ -108,6 +136,14 @@ class SimOptions:
                 raise ConfigError(f"sim.{name}", v, "a bound > 0")
 
     @property
+    def velocity_mode(self) -> int:
+        """The loop's velocity estimator code (index in VELOCITY_ESTIMATORS)."""
+        name = self.velocity_estimator
+        if name is None:
+            name = "backward_difference" if self.velocity_from_position else "sensed"
+        return VELOCITY_ESTIMATORS.index(name)
+
+    @property
     def quant_step(self) -> float:
         """Position quantum, rad (0 for exact positions)."""
         return 0.0 if self.encoder_counts is None else 2.0 * np.pi / self.encoder_counts
@@ -117,6 +153,8 @@ class SimOptions:
             "Ts": self.Ts, "substeps": self.substeps, "delay": self.delay,
             "encoder_counts": self.encoder_counts,
             "velocity_from_position": self.velocity_from_position,
+            "velocity_estimator": self.velocity_estimator,
+            "levant_lipschitz": self.levant_lipschitz,
             "noise_q": self.noise_q, "noise_dq": self.noise_dq, "noise_seed": self.noise_seed,
             "saturate": self.saturate,
             "disturbance": None if self.disturbance is None else repr(self.disturbance),

@@ -33,16 +33,32 @@ class LoopState:
         The last command, applied at the next sample under a one-sample delay, N m.
     q_meas_prev : ndarray (m,)
         The last measured position, for velocity by backward difference, rad.
+    estimator : ndarray (2m,)
+        The velocity estimator's state (Levant: [z0 (rad), z1 (rad/s)]).
     """
 
     k: int
     u_prev: np.ndarray
     q_meas_prev: np.ndarray
+    estimator: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def start(cls, m: int) -> LoopState:
         """The memories at the start of a run."""
-        return cls(k=0, u_prev=np.zeros(m), q_meas_prev=np.zeros(m))
+        return cls(k=0, u_prev=np.zeros(m), q_meas_prev=np.zeros(m),
+                   estimator=np.zeros(2 * m))
+
+    def to_array(self) -> np.ndarray:
+        """[u_prev, q_meas_prev, estimator] as the compiled loop keeps them (4m,)."""
+        m = self.u_prev.size
+        est = self.estimator if self.estimator.size == 2 * m else np.zeros(2 * m)
+        return np.concatenate([self.u_prev, self.q_meas_prev, est])
+
+    @classmethod
+    def from_array(cls, k: int, mem: np.ndarray) -> LoopState:
+        m = mem.size // 4
+        return cls(k=int(k), u_prev=mem[:m].copy(), q_meas_prev=mem[m:2 * m].copy(),
+                   estimator=mem[2 * m:].copy())
 
 
 @dataclass
@@ -132,6 +148,7 @@ class SimulationResult:
         arrays["loop__k"] = np.array(self.loop_state.k, dtype=np.int64)
         arrays["loop__u_prev"] = self.loop_state.u_prev
         arrays["loop__q_meas_prev"] = self.loop_state.q_meas_prev
+        arrays["loop__estimator"] = self.loop_state.estimator
         with atomic_path(path, suffix=".npz") as tmp:
             np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)
         return path
@@ -144,7 +161,8 @@ class SimulationResult:
             diag = {k: z[f"diag__{k}"] for k in meta["diagnostics"]}
             x_final = z["x_final"]
             m = arrays["q"].shape[1] if arrays["q"].ndim == 2 else 0
-            loop = (LoopState(int(z["loop__k"]), z["loop__u_prev"], z["loop__q_meas_prev"])
+            loop = (LoopState(int(z["loop__k"]), z["loop__u_prev"], z["loop__q_meas_prev"],
+                              z["loop__estimator"])
                     if "loop__k" in z.files else LoopState.start(m))
         return cls(**arrays, diagnostics=diag, x_final=x_final, success=meta["success"],
                    message=meta["message"], params=meta["params"], loop_state=loop)
@@ -209,7 +227,6 @@ class BatchResult:
         if not self.record:
             raise ValueError("a batch run with record=False keeps no trajectories")
         n = int(self.n_run[b])
-        m = self.q.shape[-1]
         sl = slice(0, n)
         return SimulationResult(
             t=self.t[sl], q=self.q[b, sl], dq=self.dq[b, sl], q_d=self.q_d[sl],
@@ -218,8 +235,7 @@ class BatchResult:
             diagnostics={k: v[b, sl] for k, v in self.diagnostics.items()},
             x_final=self.x_final[b].copy(), success=bool(self.success[b]),
             message=self.message[b], params=self.params[b],
-            loop_state=LoopState(k=n, u_prev=self.loop_memory[b, :m].copy(),
-                                 q_meas_prev=self.loop_memory[b, m:].copy()))
+            loop_state=LoopState.from_array(n, self.loop_memory[b]))
 
     def __iter__(self):  # type: ignore[no-untyped-def]
         return (self[b] for b in range(len(self)))

@@ -247,7 +247,7 @@ def simulate(
     out = {k: np.zeros((N, m)) for k in ("q", "dq", "u", "u_cmd", "q_meas", "dq_meas")}
     out_diag = np.zeros((N, nd))
     x = np.concatenate([q_init, dq_init])
-    mem = np.concatenate([memory.u_prev, memory.q_meas_prev])
+    mem = memory.to_array()
     k0 = memory.k
     if use_compiled:
         spec = spec_of(type(controller))
@@ -261,8 +261,9 @@ def simulate(
             np.asarray(change.tau_max, float), k_change, loop_ref(spec), controller.params_,
             controller.state_, pn, controller.needs_model, t, qd, dqd, ddqd, dist,
             opts.disturbance is not None, noise, noise.shape[0] > 1, opts.Ts, opts.substeps,
-            opts.delay, opts.quant_step, opts.velocity_from_position, opts.saturate,
-            opts.max_position, opts.max_velocity, x, k0, mem, True, N, out["q"], out["dq"],
+            opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_lipschitz,
+            opts.saturate, opts.max_position, opts.max_velocity, x, k0, mem, True, N,
+            out["q"], out["dq"],
             out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag, np.zeros(m + 1))
     else:
         status, n_run = _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts,
@@ -289,7 +290,7 @@ def simulate(
         u=out["u"][sl], q_meas=out["q_meas"][sl], dq_meas=out["dq_meas"][sl],
         diagnostics=diag, x_final=x.copy(), success=status == STATUS_OK,
         message=_status_message(status, t_end, opts), params=params,
-        loop_state=LoopState(k=k0 + n_run, u_prev=mem[:m].copy(), q_meas_prev=mem[m:].copy()))
+        loop_state=LoopState.from_array(k0 + n_run, mem))
 
 
 def joint_names(plant: Any) -> tuple[str, ...]:
@@ -312,19 +313,21 @@ def _describe(plant: Any) -> dict[str, Any]:
 def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_change, x, k0, mem,
                  out, out_diag, progress):
     """The same sequence as the compiled loop, for any plant and controller (k0 and
-    mem = [delayed command, previous measured position] as there)."""
+    mem = [delayed command, previous measured position, estimator state] as there)."""
     m = int(plant.n_joints)
     N = t.size
     applied = np.zeros(m)
     tau_sub = np.zeros(m)
     u_prev = mem[:m].copy()
+    est = mem[2 * m:].copy()
     qm = np.zeros(m)
     dqm = np.zeros(m)
-    qm_prev = mem[m:].copy()
+    qm_prev = mem[m:2 * m].copy()
     use_noise = noise.shape[0] > 1
     use_dist = opts.disturbance is not None
     h_sub = opts.Ts / opts.substeps
-    quant, vel_from_pos, Ts = opts.quant_step, opts.velocity_from_position, opts.Ts
+    quant, vel_mode, Ts = opts.quant_step, opts.velocity_mode, opts.Ts
+    lev_L = opts.levant_lipschitz
     delay, saturate = opts.delay, opts.saturate
     max_q, max_dq = opts.max_position, opts.max_velocity
     substeps = range(opts.substeps)
@@ -346,8 +349,8 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
             current = opts.change_plant
             tau_max = np.asarray(current.tau_max, float)
             advance = current.advance
-        sense(k0 + k, x, m, quant, vel_from_pos, Ts, noise[k if use_noise else 0], use_noise,
-              qm_prev, qm, dqm)
+        sense(k0 + k, x, m, quant, vel_mode, Ts, noise[k if use_noise else 0], use_noise,
+              qm_prev, qm, dqm, lev_L, est)
         tau_cmd = step(float(t[k]), qm, dqm, qd[k], dqd[k], ddqd[k])
         actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied)
         bad = record_sample(k, x, applied, tau_cmd, qm, dqm, diag, out_q, out_dq, out_u,
@@ -370,7 +373,8 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
         if status != STATUS_OK:
             break
     mem[:m] = u_prev
-    mem[m:] = qm_prev
+    mem[m:2 * m] = qm_prev
+    mem[2 * m:] = est
     return status, n_run
 
 
@@ -488,14 +492,14 @@ def simulate_batch(
     stat = np.zeros((B, m + 1))
     status = np.zeros(B, dtype=np.int64)
     n_run = np.zeros(B, dtype=np.int64)
-    mem = np.zeros((B, 2 * m))
+    mem = np.zeros((B, 4 * m))
     k_stat = 0 if stat_from is None else int(np.searchsorted(t, stat_from - 1e-12))
     spec = spec_of(type(ctrl_list[0]))
     assert spec is not None
     arm_closed_loop_batch(
         pp, pp2, tau1, tau2, k_change, loop_ref(spec), cp, cs, pn, needs_model, t, qd, dqd,
         ddqd, dist, opts.disturbance is not None, noise, noise.shape[1] > 1, opts.Ts,
-        opts.substeps, opts.delay, opts.quant_step, opts.velocity_from_position,
+        opts.substeps, opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_lipschitz,
         opts.saturate, opts.max_position, opts.max_velocity, x, 0, mem, record, k_stat,
         out["q"], out["dq"], out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag,
         stat, status, n_run)
