@@ -378,7 +378,10 @@ def test_summary_collects_every_metric(arm, smc_run):
     r = smc_run
     s = mt.summary(r, tau_max=arm.tau_max, boundary_layer=0.5, plant=arm, window=(0.2, 2.0))
     assert list(s) == mt.metric_names() == list(mt.METRICS)
-    assert all(len(v) == 2 and all(isinstance(x, float) for x in v) for v in s.values())
+    periodic = {k for k, v in mt.METRICS.items() if "periodic" in v.needs}
+    assert all(s[k] is None for k in periodic)  # no period given
+    assert all(len(v) == 2 and all(isinstance(x, float) for x in v)
+               for k, v in s.items() if k not in periodic)
     w = (0.2, 2.0)
     np.testing.assert_array_equal(s["rms_error"], mt.rms_error(r, w))
     np.testing.assert_array_equal(s["chattering_index"], mt.chattering_index(r, w))
@@ -405,10 +408,10 @@ def test_metrics_need_the_controllers_capabilities(arm, smc_run):
     caps = {**r.capabilities, "sliding_variable": False, "equivalent_control": False}
     params = {**r.params, "controller": {**r.params["controller"], "capabilities": caps}}
     bare = replace(r, params=params)
-    ctx = mt.MetricContext(window=(0.2, 2.0), tau_max=arm.tau_max, plant=arm)
+    ctx = mt.MetricContext(window=(0.2, 2.0), tau_max=arm.tau_max, plant=arm, period=0.5)
     full, cut = mt.evaluate(r, ctx), mt.evaluate(bare, ctx)
     for name, metric in mt.METRICS.items():
-        if metric.needs - {"plant"}:
+        if metric.needs & {"sliding_variable", "equivalent_control"}:
             assert full[name] is not None and cut[name] is None, name
         else:
             assert cut[name] == full[name], name
@@ -450,3 +453,54 @@ def test_plant_must_be_a_model(smc_run):
     with pytest.raises(ConfigError) as exc:
         mt.true_equivalent_control(smc_run, object())
     assert exc.value.field == "plant"
+
+
+# --------------------------------------------------------------------------------------
+# beyond the final cycle: per-cycle series, worst cycle, settling
+# --------------------------------------------------------------------------------------
+def _decaying_error(n_cycles=8, P=1.0, burst=None):
+    """Per-cycle constant error levels 2^-c (cycle c), optionally one burst cycle."""
+    t = grid(n_cycles * P)
+    c = np.floor(t / P + 1e-9).astype(int)
+    level = 2.0 ** -c
+    if burst is not None:
+        level = np.where(c == burst, 0.5, level)
+    e = np.stack([level, 0.1 * level], axis=1)
+    return make_result(t, e=e), level
+
+
+def test_per_cycle_rms_and_the_worst_cycle_after_the_transient():
+    r, _ = _decaying_error(burst=5)
+    curve = mt.per_cycle(r, 1.0, mt.rms_error)
+    np.testing.assert_allclose(curve, mt.cycle_rms_error(r, 1.0), rtol=1e-12)
+    expected = [2.0 ** -c for c in range(8)]
+    expected[5] = 0.5
+    np.testing.assert_allclose(curve[:, 0], expected, rtol=1e-12)
+    # the final cycle hides the burst; the worst cycle after the 3rd shows it
+    np.testing.assert_allclose(mt.worst_after(curve, 3), [0.5, 0.05], rtol=1e-12)
+    assert curve[-1, 0] == 2.0 ** -7
+
+
+def test_cycles_to_settle_counts_the_cycles_until_within_2x_of_the_final():
+    r, _ = _decaying_error()
+    # levels 1, 1/2, ..., 1/128: within 2x of 1/128 from cycle 7 (1-based) on
+    np.testing.assert_array_equal(mt.cycles_to_settle(r, 1.0), [7.0, 7.0])
+    r2, _ = _decaying_error(burst=6)
+    np.testing.assert_array_equal(mt.cycles_to_settle(r2, 1.0), [8.0, 8.0])
+
+
+def test_cycle_metrics_need_a_repeating_reference():
+    r, _ = _decaying_error()
+    ctx = mt.MetricContext(window=(7.0, 8.0), tau_max=[1.0, 1.0])  # period inf
+    out = mt.evaluate(r, ctx)
+    assert out["worst_cycle_rms_error"] is None and out["cycles_to_settle"] is None
+    periodic = mt.evaluate(r, mt.MetricContext(window=(7.0, 8.0), tau_max=[1.0, 1.0],
+                                               period=1.0))
+    # after the 3rd cycle: cycles 4..8, the worst is cycle 4 (index 3) at 2^-3
+    np.testing.assert_allclose(periodic["worst_cycle_rms_error"], [1 / 8, 0.1 / 8],
+                               rtol=1e-12)
+    # fewer cycles than are skipped: not a number (None in JSON), not a fake zero
+    short, _ = _decaying_error(n_cycles=3)
+    few = mt.evaluate(short, mt.MetricContext(window=(2.0, 3.0), tau_max=[1.0, 1.0],
+                                              period=1.0))
+    assert all(math.isnan(x) for x in few["worst_cycle_rms_error"])

@@ -33,7 +33,8 @@ DEFAULT_BOUNDARY_LAYER = 0.5
 
 __all__ = [
     "DEFAULT_BOUNDARY_LAYER", "METRICS", "Metric", "MetricContext", "SIGNALS",
-    "chattering_index", "evaluate", "metric_names", "register_metric", "window_slice",
+    "CYCLES_SKIPPED", "chattering_index", "cycle_windows", "cycles_to_settle", "evaluate",
+    "metric_names", "per_cycle", "register_metric", "window_slice", "worst_after",
     "control_energy",
     "control_rms",
     "cycle_rms_error", "hf_power_ratio", "max_abs_error", "reaching_time", "rms_error",
@@ -221,6 +222,51 @@ def cycle_rms_error(result: SimulationResult, period: float) -> FloatArray:
         out[:, j] = np.bincount(c[keep], weights=e2[:, j], minlength=n_cycles)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.sqrt(out / counts[:, None])
+
+
+def cycle_windows(result: SimulationResult, period: float) -> list[tuple[float, float]]:
+    """The complete reference cycles of the run, [t_first + c P, t_first + (c + 1) P), s
+    (the cycles of :func:`cycle_rms_error`); empty if none fits."""
+    N = _check_result(result)
+    Ts = _sample_time(result)
+    if not (math.isfinite(period) and period >= Ts * (1.0 - 1e-9)):
+        return []
+    n_cycles = int(math.floor(N * Ts / period + 1e-9))
+    t0 = float(result.t[0])
+    return [(t0 + c * period, t0 + (c + 1) * period) for c in range(n_cycles)]
+
+
+def per_cycle(result: SimulationResult, period: float,
+              metric: Callable[[SimulationResult, Window], FloatArray]) -> FloatArray:
+    """``metric(result, window)`` over each complete reference cycle: (n_cycles, m)."""
+    windows = cycle_windows(result, period)
+    if not windows:
+        return np.zeros((0, result.n_joints))
+    return np.stack([metric(result, w) for w in windows])
+
+
+def worst_after(values: FloatArray, skip: int) -> FloatArray:
+    """Per joint, the largest of a per-cycle series after its first ``skip`` cycles
+    (NaN if the run has no cycle after them)."""
+    rest = values[skip:]
+    if rest.shape[0] == 0:
+        return np.full(values.shape[1], np.nan)
+    return np.max(rest, axis=0)
+
+
+def cycles_to_settle(result: SimulationResult, period: float, factor: float = 2.0
+                     ) -> FloatArray:
+    """Per joint, the number of cycles after which every cycle's RMS error stays within
+    ``factor`` times the final cycle's (1: from the first cycle on; NaN without a full
+    cycle)."""
+    curve = per_cycle(result, period, rms_error)
+    if curve.shape[0] == 0:
+        return np.full(result.n_joints, np.nan)
+    out = np.empty(curve.shape[1])
+    for j in range(curve.shape[1]):
+        above = np.flatnonzero(curve[:, j] > factor * curve[-1, j])
+        out[j] = 1.0 if above.size == 0 else float(above[-1] + 2)
+    return out
 
 
 # --------------------------------------------------------------------------------------
@@ -591,12 +637,15 @@ class MetricContext:
         S_b for reaching times, units of S.
     plant : model or None
         The simulated plant, for metrics that compare with its true dynamics.
+    period : float
+        The reference's period, s (inf if it does not repeat), for per-cycle metrics.
     """
 
     window: Window
     tau_max: Any
     boundary_layer: Any = DEFAULT_BOUNDARY_LAYER
     plant: Any = None
+    period: float = float("inf")
 
 
 @dataclass(frozen=True)
@@ -615,8 +664,9 @@ class Metric:
         Column title in reports.
     needs : frozenset of str
         Capabilities of the controller it needs (``"sliding_variable"``,
-        ``"equivalent_control"``) and ``"plant"`` if it needs the true plant; where one
-        is missing the metric is reported as None (not defined), never guessed.
+        ``"equivalent_control"``), ``"plant"`` if it needs the true plant and
+        ``"periodic"`` if it needs a repeating reference; where one is missing the
+        metric is reported as None (not defined), never guessed.
     table : bool
         Shown in report tables (every metric goes into JSON and CSV).
     """
@@ -636,7 +686,7 @@ def register_metric(name: str, *, unit: str, title: str, needs: Sequence[str] = 
                     table: bool = True) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Decorator registering ``compute(result, ctx) -> (m,)`` as metric ``name``;
     registration order is report column order."""
-    allowed = {"sliding_variable", "equivalent_control", "plant"}
+    allowed = {"sliding_variable", "equivalent_control", "plant", "periodic"}
     if not set(needs) <= allowed:
         raise ValueError(f"metric {name!r}: needs {sorted(needs)} not within {sorted(allowed)}")
 
@@ -657,6 +707,9 @@ def _applies(metric: Metric, result: SimulationResult, ctx: MetricContext) -> bo
     for need in metric.needs:
         if need == "plant":
             if ctx.plant is None:
+                return False
+        elif need == "periodic":
+            if not math.isfinite(ctx.period):
                 return False
         elif not caps.get(need, False):
             return False
@@ -704,6 +757,27 @@ register_metric("ueq_relative_error", unit="1", title="U_eq rel. error",
 register_metric("ueq_correlation", unit="1", title="U_eq corr.",
                 needs=("equivalent_control", "plant"))(
     lambda r, c: ueq_correlation(r, c.plant, c.window))
+
+
+# beyond the final cycle: the transient and the worst cycle, as learning can burst
+#: cycles left out of the worst-cycle metrics (the initial transient)
+CYCLES_SKIPPED = 3
+register_metric("worst_cycle_rms_error", unit="rad",
+                title=f"worst-cycle RMS e after cycle {CYCLES_SKIPPED} (rad)",
+                needs=("periodic",))(
+    lambda r, c: worst_after(per_cycle(r, c.period, rms_error), CYCLES_SKIPPED))
+register_metric("worst_cycle_chattering_index", unit="N m/s",
+                title=f"worst-cycle chattering after cycle {CYCLES_SKIPPED} (N m/s)",
+                needs=("periodic",))(
+    lambda r, c: worst_after(per_cycle(r, c.period, chattering_index), CYCLES_SKIPPED))
+register_metric("worst_cycle_saturation_fraction", unit="1",
+                title=f"worst-cycle saturated fraction after cycle {CYCLES_SKIPPED}",
+                needs=("periodic",), table=False)(
+    lambda r, c: worst_after(per_cycle(
+        r, c.period, lambda rr, w: saturation_fraction(rr, c.tau_max, w)), CYCLES_SKIPPED))
+register_metric("cycles_to_settle", unit="cycles",
+                title="cycles until within 2x of the final cycle", needs=("periodic",))(
+    lambda r, c: cycles_to_settle(r, c.period))
 
 
 def summary(result: SimulationResult, *, tau_max: ArrayLike, boundary_layer: ArrayLike,

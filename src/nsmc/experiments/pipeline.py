@@ -107,7 +107,7 @@ class Scenario:
         Sb = self.controller.get_params().get("boundary_layer", DEFAULT_BOUNDARY_LAYER)
         return MetricContext(window=self.final_window(),
                              tau_max=np.asarray(self.plant.tau_max, float),
-                             boundary_layer=float(Sb), plant=self.plant)
+                             boundary_layer=float(Sb), plant=self.plant, period=self.period)
 
 
 def covers(result: SimulationResult, window: tuple[float, float]) -> bool:
