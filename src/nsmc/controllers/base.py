@@ -98,6 +98,7 @@ class Controller(ABC):
     _kernel: Any  # the registered compiled step (set by reset)
     _fast: Any
     _in_place: bool  # the nominal model fills M and h in place (InPlaceDynamics)
+    _shape: tuple[int] | None  # (m,) once reset
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Controller:
         from .registry import spec_of
@@ -110,6 +111,7 @@ class Controller(ABC):
         obj = super().__new__(cls)
         obj.params_ = None
         obj.state_ = None
+        obj._shape = None  # (m,) once reset: step refuses anything before that
         return obj
 
     def _store(self, **hyper: Any) -> None:
@@ -200,6 +202,7 @@ class Controller(ABC):
         self._diag = np.zeros(n_diag(m))
         self._M = np.zeros((m, m))
         self._h = np.zeros(m)
+        self._shape = (m,)
         spec = spec_of(type(self))
         self._kernel = spec.kernel if spec is not None else None
         self._fast = spec.fast_step if spec is not None else None
@@ -239,6 +242,17 @@ class Controller(ABC):
         qd, dqd, ddqd : ndarray, shape (m,)
             Reference position (rad), velocity (rad/s), acceleration (rad/s^2).
         """
+        # The kernels index m-element buffers without bounds checks: a shorter array
+        # would be read past its end. One tuple comparison per argument keeps the check
+        # to a fraction of the step's cost; anything else goes to the careful path.
+        shape = self._shape
+        try:
+            ok = (q.shape == shape and dq.shape == shape and qd.shape == shape
+                  and dqd.shape == shape and ddqd.shape == shape)
+        except AttributeError:
+            ok = False
+        if not ok:
+            q, dq, qd, dqd, ddqd = self._checked_inputs(q, dq, qd, dqd, ddqd)
         # A law that needs neither t, q_d'' nor a model may register a compiled entry
         # with fewer arguments: each array argument costs the dispatcher ~50 ns of type
         # checks (docs/performance.md). Same kernel body, same result.
@@ -253,6 +267,25 @@ class Controller(ABC):
         return self._tau
 
     __call__ = step
+
+    def _checked_inputs(self, *args: Any) -> tuple[np.ndarray, ...]:
+        """The step's array arguments as float arrays of shape (m,), or ValueError
+        naming the first one that is not m real numbers."""
+        if self._shape is None:
+            raise RuntimeError(f"{type(self).__name__}.step called before reset(seed)")
+        m = self._shape[0]
+        out = []
+        for name, a in zip(("q", "dq", "qd", "dqd", "ddqd"), args, strict=True):
+            try:
+                arr = np.asarray(a)
+            except (TypeError, ValueError):  # ragged
+                arr = np.asarray(None)
+            if arr.shape != (m,) or arr.dtype.kind not in "iuf":
+                got = f"shape {arr.shape}, dtype {arr.dtype}"
+                raise ValueError(f"{type(self).__name__}.step: {name} must be {m} real "
+                                 f"numbers (one per joint), got {got}")
+            out.append(arr.astype(float, copy=False))
+        return tuple(out)
 
     @property
     def diagnostics(self) -> dict[str, np.ndarray]:

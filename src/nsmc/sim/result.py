@@ -16,6 +16,11 @@ import numpy as np
 
 from ..io import atomic_path
 
+class SimulationError(RuntimeError):
+    """A run that did not complete (diverged, non-finite torque, a failure in a
+    controller's or plant's code); the message says what and when."""
+
+
 ARRAY_FIELDS = ("t", "q", "dq", "q_d", "dq_d", "ddq_d", "u", "q_meas", "dq_meas")
 
 
@@ -166,6 +171,13 @@ class SimulationResult:
                     if "loop__k" in z.files else LoopState.start(m))
         return cls(**arrays, diagnostics=diag, x_final=x_final, success=meta["success"],
                    message=meta["message"], params=meta["params"], loop_state=loop)
+
+    def raise_for_status(self) -> SimulationResult:
+        """Raise :class:`SimulationError` with the message if the run failed (for
+        callers who prefer an exception to the ``success`` flag); returns self."""
+        if not self.success:
+            raise SimulationError(self.message)
+        return self
 
     @property
     def capabilities(self) -> dict[str, bool]:

@@ -52,9 +52,18 @@ from .result import BatchResult, LoopState, SimulationResult
 ENGINES = ("auto", "compiled", "python")
 
 
-def _status_message(status: int, t: float, opts: SimOptions) -> str:
+# failures of user code on the Python engine (a controller's step, a plant's advance)
+STATUS_CONTROLLER_ERROR = 10
+STATUS_PLANT_ERROR = 11
+
+
+def _status_message(status: int, t: float, opts: SimOptions, error: str = "") -> str:
     if status == STATUS_OK:
         return ""
+    if status == STATUS_CONTROLLER_ERROR:
+        return f"controller step failed at t = {t:.4f} s: {error}"
+    if status == STATUS_PLANT_ERROR:
+        return f"plant failed at t = {t:.4f} s: {error}"
     if status == STATUS_NONFINITE:
         return f"diverged: non-finite state at t = {t:.4f} s"
     if status == STATUS_BOUND:
@@ -265,14 +274,21 @@ def simulate(
             opts.saturate, opts.max_position, opts.max_velocity, x, k0, mem, True, N,
             out["q"], out["dq"],
             out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag, np.zeros(m + 1))
-    else:
-        status, n_run = _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts,
-                                     k_change, x, k0, mem, out, out_diag, progress)
+    error = ""
+    if not use_compiled:
+        status, n_run, error = _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise,
+                                            opts, k_change, x, k0, mem, out, out_diag,
+                                            progress)
     sl = slice(0, n_run)
     diag = {k: v[sl].copy() for k, v in split_diagnostics(out_diag, m).items()}
     diag["u_cmd"] = out["u_cmd"][sl]
-    # a bad torque is caught at its own sample; a bad state after that sample's hold
-    t_end = (t[n_run - 1] + (0.0 if status == STATUS_BAD_TORQUE else opts.Ts)) if n_run else t0
+    # a bad torque or a failed step is caught at its own sample; a bad state after that
+    # sample's hold
+    if status == STATUS_CONTROLLER_ERROR:
+        t_end = float(t[n_run]) if n_run < t.size else float(t0)
+    else:
+        t_end = ((t[n_run - 1] + (0.0 if status == STATUS_BAD_TORQUE else opts.Ts))
+                 if n_run else t0)
     params = {
         "Ts": opts.Ts, "duration": duration, "t0": t0, "seed": seed,
         "engine": "compiled" if use_compiled else "python",
@@ -289,7 +305,7 @@ def simulate(
         t=t[sl], q=out["q"][sl], dq=out["dq"][sl], q_d=qd[sl], dq_d=dqd[sl], ddq_d=ddqd[sl],
         u=out["u"][sl], q_meas=out["q_meas"][sl], dq_meas=out["dq_meas"][sl],
         diagnostics=diag, x_final=x.copy(), success=status == STATUS_OK,
-        message=_status_message(status, t_end, opts), params=params,
+        message=_status_message(status, t_end, opts, error), params=params,
         loop_state=LoopState.from_array(k0 + n_run, mem))
 
 
@@ -351,7 +367,13 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
             advance = current.advance
         sense(k0 + k, x, m, quant, vel_mode, Ts, noise[k if use_noise else 0], use_noise,
               qm_prev, qm, dqm, lev_L, est)
-        tau_cmd = step(float(t[k]), qm, dqm, qd[k], dqd[k], ddqd[k])
+        try:
+            tau_cmd = step(float(t[k]), qm, dqm, qd[k], dqd[k], ddqd[k])
+            if not (isinstance(tau_cmd, np.ndarray) and tau_cmd.shape == (m,)
+                    and tau_cmd.dtype == np.float64):
+                tau_cmd = _torque_vector(tau_cmd, m)
+        except Exception as exc:  # user code: the run stops here, its samples are kept
+            return STATUS_CONTROLLER_ERROR, k, _describe_error(exc)
         actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied)
         bad = record_sample(k, x, applied, tau_cmd, qm, dqm, diag, out_q, out_dq, out_u,
                             out_ucmd, out_qm, out_dqm, out_diag)
@@ -367,6 +389,8 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
                 q, dq = advance(q, dq, tau_sub if use_dist else applied, h_sub)
         except (FloatingPointError, ArithmeticError, np.linalg.LinAlgError):
             q = np.full(m, np.nan)
+        except Exception as exc:  # user code: keep the samples up to this one
+            return STATUS_PLANT_ERROR, n_run, _describe_error(exc)
         x[:m] = q
         x[m:] = dq
         status = state_status(x, max_q, max_dq)
@@ -375,7 +399,21 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
     mem[:m] = u_prev
     mem[m:2 * m] = qm_prev
     mem[2 * m:] = est
-    return status, n_run
+    return status, n_run, ""
+
+
+def _torque_vector(tau: Any, m: int) -> np.ndarray:
+    """A controller's output as m floats, else TypeError saying what it returned."""
+    a = np.asarray(tau, dtype=float)
+    if a.shape != (m,):
+        raise TypeError(f"step returned {type(tau).__name__} of shape {np.shape(tau)}, "
+                        f"not {m} torques")
+    return a
+
+
+def _describe_error(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
 def _broadcast(name: str, value: Any, B: int | None) -> list[Any]:
