@@ -330,6 +330,79 @@ class PinocchioPlant(PlantBase):
                                       np.asarray(ddq, dtype=float)))
         return tau + self._friction_into(dq, self._f)
 
+    # -- linear parameterisation (adaptive control) -------------------------------------
+    #: the ten inertial parameters of one body (Pinocchio's ``toDynamicParameters``):
+    #: mass, first moment m c (in the joint frame), inertia about the joint frame's origin
+    INERTIAL_PARAMETERS = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+    def regressor_parameter_names(self) -> tuple[str, ...]:
+        """Names of the columns of :meth:`regressor`, ``"<joint>.<parameter>"``: the ten
+        inertial parameters of each joint's body (:data:`INERTIAL_PARAMETERS`), then each
+        joint's rotor inertia (``armature``), viscous (``fv``) and Coulomb (``fc``)
+        coefficients."""
+        names = [f"{j}.{p}" for j in self.joint_names for p in self.INERTIAL_PARAMETERS]
+        for p in ("armature", "fv", "fc"):
+            names += [f"{j}.{p}" for j in self.joint_names]
+        return tuple(names)
+
+    def regressor_parameters(self) -> FloatArray:
+        """theta (13 m,) of this plant in the order of :meth:`regressor_parameter_names`."""
+        model = self.model
+        inertial = [np.asarray(model.inertias[i].toDynamicParameters(), dtype=float)
+                    for i in range(1, model.njoints)]
+        return np.concatenate(inertial + [np.asarray(model.armature, dtype=float),
+                                          self.friction_viscous, self.friction_coulomb])
+
+    def regressor(self, q: FloatArray, dq: FloatArray, dq_r: FloatArray,
+                  ddq_r: FloatArray) -> FloatArray:
+        """Y (m, 13 m) with Y theta = M(q) q_r'' + C(q, q') q_r' + g(q) + f(q').
+
+        C is the Christoffel-symbol Coriolis matrix (M' - 2C skew-symmetric), whose
+        bilinear form C(q, a) b is symmetric in (a, b); so, with Pinocchio's inverse-
+        dynamics regressor Y_rnea(q, v, a) (``computeJointTorqueRegressor``: its
+        Y theta is M a + c(q, v) + g, c(q, v) = C(q, v) v),
+
+            C(q, q') q_r' = [c(q, q' + q_r') - c(q, q' - q_r')] / 4,
+            Y = Y_rnea(q, 0, q_r'') + [Y_rnea(q, q' + q_r', 0) - Y_rnea(q, q' - q_r', 0)] / 4
+
+        (gravity cancels in the difference). Rotor inertia adds diag(q_r'') columns,
+        friction diag(q') and diag(sgn q') (or tanh(q' / v_s)), as in
+        :meth:`inverse_dynamics`, which Y theta equals for q_r' = q', q_r'' = q''.
+        """
+        Y = np.empty((self.n_joints, 13 * self.n_joints))
+        self.regressor_into(q, dq, dq_r, ddq_r, Y)
+        return Y
+
+    def regressor_into(self, q: FloatArray, dq: FloatArray, dq_r: FloatArray,
+                       ddq_r: FloatArray, Y: FloatArray) -> None:
+        """Write :meth:`regressor` into the (m, 13 m) float64 array Y (scratch reused)."""
+        m = self.n_joints
+        nb = 10 * m
+        scratch = getattr(self, "_reg_scratch", None)
+        if scratch is None:
+            scratch = self._reg_scratch = (np.zeros(m), np.zeros(m), np.zeros(m),
+                                           np.zeros((m, nb)), np.arange(m))
+        zero, vp, vm, tmp, rows = scratch
+        pin, model, data = self._pin, self.model, self.data
+        q = np.asarray(q, dtype=float)
+        np.add(dq, dq_r, out=vp)
+        np.subtract(dq, dq_r, out=vm)
+        tmp[...] = pin.computeJointTorqueRegressor(model, data, q, vp, zero)
+        tmp -= pin.computeJointTorqueRegressor(model, data, q, vm, zero)
+        tmp *= 0.25
+        np.add(tmp, pin.computeJointTorqueRegressor(model, data, q, zero,
+                                                    np.asarray(ddq_r, dtype=float)),
+               out=Y[:, :nb])
+        Y[:, nb:] = 0.0
+        Y[rows, nb + rows] = ddq_r
+        Y[rows, nb + m + rows] = dq
+        if self.coulomb_smooth_velocity is None:
+            np.sign(dq, out=self._tmp)
+        else:
+            np.divide(dq, self.coulomb_smooth_velocity, out=self._tmp)
+            np.tanh(self._tmp, out=self._tmp)
+        Y[rows, nb + 2 * m + rows] = self._tmp
+
     def energy(self, q: FloatArray, dq: FloatArray) -> float:
         """Kinetic plus gravitational potential energy, J (potential zero at z = 0)."""
         q = np.asarray(q, dtype=float)

@@ -500,6 +500,45 @@ class TwoLinkArm(PlantBase):
                              np.asarray(ddq, float), tau)
         return tau
 
+    # -- linear parameterisation (adaptive control) -------------------------------------
+    #: names of :meth:`regressor_parameters`, in the regressor's column order
+    REGRESSOR_PARAMETERS = ("p1", "p2", "p3", "fv1", "fv2", "fc1", "fc2")
+
+    def regressor_parameter_names(self) -> tuple[str, ...]:
+        """Names of the columns of :meth:`regressor`: p1, p2, p3 (kg m^2), the viscous
+        coefficients fv1, fv2 (N m s/rad) and the Coulomb levels fc1, fc2 (N m)."""
+        return self.REGRESSOR_PARAMETERS
+
+    def regressor_parameters(self) -> FloatArray:
+        """theta = (p1, p2, p3, fv1, fv2, fc1, fc2) of this arm (:meth:`regressor`)."""
+        pr = self.params
+        return np.array([pr.p1, pr.p2, pr.p3, *pr.viscous, *pr.coulomb], dtype=float)
+
+    def regressor(self, q: FloatArray, dq: FloatArray, dq_r: FloatArray,
+                  ddq_r: FloatArray) -> FloatArray:
+        """Y (2, 7) with Y theta = M(q) q_r'' + C(q, q') q_r' + f(q') (Slotine-Li's form).
+
+        C is the Christoffel form of the module docstring; f the kinetic friction
+        F_v q' + F_c sgn(q') (tanh(q' / smooth_velocity) for the smooth model), as in
+        :meth:`inverse_dynamics`, which it equals for q_r' = q', q_r'' = q''.
+        """
+        q, dq, v, a = (np.asarray(x, dtype=float) for x in (q, dq, dq_r, ddq_r))
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        Y = np.zeros((2, 7))
+        Y[0, 0] = a[0]
+        Y[0, 1] = a[1]
+        Y[1, 1] = a[0] + a[1]
+        # p3: inertia terms and the Christoffel Coriolis terms C(q, q') q_r'
+        Y[0, 2] = c2 * (2.0 * a[0] + a[1]) - s2 * (dq[1] * v[0] + (dq[0] + dq[1]) * v[1])
+        Y[1, 2] = c2 * a[0] + s2 * dq[0] * v[0]
+        for i in range(2):
+            Y[i, 3 + i] = dq[i]
+            if self.params.friction_model == "smooth":
+                Y[i, 5 + i] = math.tanh(dq[i] / self.params.smooth_velocity)
+            else:
+                Y[i, 5 + i] = float(np.sign(dq[i]))
+        return Y
+
     def forward_dynamics(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
         ddq = np.empty(2)
         arm_forward_dynamics(self.p, np.asarray(q, float), np.asarray(dq, float),
