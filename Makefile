@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 
-.PHONY: demo test test-all bench lint clean
+.PHONY: demo test test-all bench bench-compare lint clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -23,7 +23,11 @@ test-all: $(STAMP)  ## including slow studies
 	$(BIN)/python -m pytest -q --runslow
 
 bench: $(STAMP)  ## speed benchmarks (ratios against references measured in the same run)
-	$(BIN)/nsmc bench --json results/bench.json
+	$(BIN)/python benchmarks/bench.py --json results/bench.json
+
+bench-compare: $(STAMP)  ## this checkout against another: make bench-compare BASE=<other>/src
+	@test -n "$(BASE)" || { echo "usage: make bench-compare BASE=<src folder of another checkout>" >&2; exit 2; }
+	$(BIN)/python benchmarks/bench.py --compare-with "$(BASE)" --json results/bench_compare.json
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
