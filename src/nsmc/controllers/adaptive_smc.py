@@ -188,12 +188,6 @@ class AdaptiveSMC(Controller):
     def state_layout(self) -> StateLayout:
         return StateLayout([("K", (int(self.n_joints),))])
 
-    def reset(self, seed: int | None = 0) -> AdaptiveSMC:
-        super().reset(seed)
-        if self.needs_model:  # the reduced entry has no model terms
-            self._fast = None
-        return self
-
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         name = "adaptive_smc"
         m = joint_count(name, self.n_joints)
@@ -255,4 +249,5 @@ def _with_model(plant: Any, Ts: float, /, reference: Any = None, nominal_scale: 
 
 
 register_preset("adaptive_smc_model", AdaptiveSMC, _with_model,
-                description="Adaptive-gain SMC plus the nominal model's U_eq")
+                description="Adaptive-gain SMC plus the nominal model's U_eq",
+                needs_model=True)

@@ -142,9 +142,10 @@ class Controller(ABC):
         return self
 
     def clone(self) -> Controller:
-        """A new, unreset controller with copies of the same hyperparameters (the
-        nominal model is shared: it is a constant model, not state)."""
-        kw = {k: (v if k == "nominal" else copy.deepcopy(v))
+        """A new, unreset controller with copies of the same hyperparameters (a model
+        hyperparameter, such as the nominal model, is shared: it is a constant model,
+        not state)."""
+        kw = {k: (v if isinstance(v, DynamicsModel) else copy.deepcopy(v))
               for k, v in self.get_params().items()}
         return type(self)(**kw)
 
@@ -205,7 +206,8 @@ class Controller(ABC):
         self._shape = (m,)
         spec = spec_of(type(self))
         self._kernel = spec.kernel if spec is not None else None
-        self._fast = spec.fast_step if spec is not None else None
+        # the reduced entry passes no model terms: not for an instance that uses a model
+        self._fast = spec.fast_step if spec is not None and not self.needs_model else None
         # decided once here: a runtime protocol check costs microseconds per step
         self._in_place = isinstance(getattr(self, "nominal", None), InPlaceDynamics)
         return self

@@ -78,6 +78,7 @@ class Preset:
     cls: type[Any]
     build: Callable[..., Any]
     description: str = ""
+    needs_model: bool = False  # it builds a nominal model (takes nominal_scale)
 
 
 _BY_CLASS: dict[type[Any], ControllerSpec] = {}
@@ -120,12 +121,15 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
 
 
 def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
-                    description: str = "") -> None:
+                    description: str = "", needs_model: bool | None = None) -> None:
     """Register ``name`` as a config kind building a ``cls`` for a plant:
     ``build(plant, Ts, reference=..., **hyper)`` (see :class:`Preset`)."""
     if not (isinstance(name, str) and name.isidentifier()):
         raise ValueError(f"preset name {name!r} must be an identifier")
-    _PRESETS[name] = Preset(name, cls, build, description)
+    if needs_model is None:  # a class-level flag (an instance-level property: say it)
+        flag = getattr(cls, "needs_model", False)
+        needs_model = flag if isinstance(flag, bool) else False
+    _PRESETS[name] = Preset(name, cls, build, description, needs_model)
 
 
 def _first_line(cls: type[Any]) -> str:
@@ -167,7 +171,7 @@ def build_controller(name: str, plant: Any, Ts: float, /, reference: Any = None,
     unknown keys raise ConfigError naming them."""
     p = preset(name)
     known = [k for k in p.cls.param_names() if k not in ("nominal", "n_joints")]
-    extra = ["nominal_scale"] if p.cls.needs_model else []
+    extra = ["nominal_scale"] if p.needs_model else []
     for k, v in hyper.items():
         if k not in known and k not in extra:
             raise ConfigError(f"controller.{k}", v,

@@ -28,7 +28,6 @@ the measurements.
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any, Protocol, runtime_checkable
 
@@ -459,12 +458,6 @@ class SlotineLi(Controller):
         theta_hat(0) with ``theta_init="model"``)."""
         return Capabilities(needs_model=False, sliding_variable=True,
                             equivalent_control=True, learns=True)
-
-    def clone(self) -> Controller:
-        """As :meth:`Controller.clone`; the structure model is shared (constant)."""
-        kw = {k: (v if k == "model" else copy.deepcopy(v))
-              for k, v in self.get_params().items()}
-        return type(self)(**kw)
 
 
 def real_or_inf(name: str, value: Any, n: int) -> np.ndarray:

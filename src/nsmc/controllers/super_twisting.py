@@ -269,12 +269,6 @@ class SuperTwisting(Controller):
     def state_layout(self) -> StateLayout:
         return StateLayout([("v", (int(self.n_joints),))])
 
-    def reset(self, seed: int | None = 0) -> SuperTwisting:
-        super().reset(seed)
-        if self.needs_model:  # the reduced entry has no model terms
-            self._fast = None
-        return self
-
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         m = joint_count("super_twisting", self.n_joints)
         Ts = float(as_matrix("super_twisting.Ts", self.Ts, ()))
@@ -314,4 +308,5 @@ def _with_model(plant: Any, Ts: float, /, reference: Any = None, nominal_scale: 
 
 
 register_preset("super_twisting_model", SuperTwisting, _with_model,
-                description="Super-twisting SMC plus the nominal model's U_eq")
+                description="Super-twisting SMC plus the nominal model's U_eq",
+                needs_model=True)

@@ -242,7 +242,7 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
     kind = cfg.pop("kind", "nsmc")
     p = preset(kind)  # ConfigError listing the registered kinds
     m = int(plant.n_joints)
-    if "nominal_scale" in cfg and p.cls.needs_model:
+    if "nominal_scale" in cfg and p.needs_model:
         cfg["nominal_scale"] = _number(cfg, "nominal_scale", 1.0, "controller", "a factor > 0",
                                        lambda v: v > 0)
     if "n_joints" in cfg:  # the plant fixes it
