@@ -16,6 +16,7 @@ import numpy as np
 
 from ..io import atomic_path
 
+
 class SimulationError(RuntimeError):
     """A run that did not complete (diverged, non-finite torque, a failure in a
     controller's or plant's code); the message says what and when."""
