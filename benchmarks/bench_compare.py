@@ -2,11 +2,11 @@
 
 ``python benchmarks/bench.py --compare-with OLD_SRC [--src NEW_SRC]``. Each tree gets
 its own worker process (``bench_measure.py --serve`` with ``PYTHONPATH=<src>`` and its
-own ``NUMBA_CACHE_DIR``), warmed up; the repeats of every figure alternate between
-the two (old, new, old, new, ...), so drift on the machine affects both alike. Per
-figure: each tree's median over repeats, the ratio new/old of the medians, and the
-ratios of the adjacent (old, new) pairs (their spread is the noise level). Cold start
-(``nsmc reproduce --quick`` in a fresh process, empty numba cache, then warm) is
+own ``NUMBA_CACHE_DIR``), warmed up; the calls measuring every figure alternate
+between the two (old, new, new, old, old, new, ...), so drift on the machine affects
+both alike. Per figure: each tree's median over repeats, the ratio new/old of the
+medians, and the ratios of the paired repeats (their spread is the noise level). Cold
+start (``nsmc reproduce --quick`` in a fresh process, empty numba cache, then warm) is
 measured for both the same way.
 """
 
@@ -176,7 +176,7 @@ def run_comparison(old_src: Path, new_src: Path, *, repeats: int = 7, quick: boo
             for k in LABELS:
                 shutil.rmtree(caches[k], ignore_errors=True)
             for phase in ("empty", "warm"):
-                for k in LABELS:
+                for k in (LABELS if i % 2 == 0 else LABELS[::-1]):
                     log(f"cold start {i + 1}/{cold_repeats}, {phase} cache: {k}")
                     busy0, own0 = _busy_ticks(), _children_seconds()
                     cold[phase][k].append(bm.reproduce_quick(srcs[k], caches[k], scratch))
@@ -207,7 +207,7 @@ def run_comparison(old_src: Path, new_src: Path, *, repeats: int = 7, quick: boo
         def interleave(name: str, op: str, reduce: Any, chunks: int = 1, pin: bool = True,
                        **args: Any) -> None:
             """``repeats`` values per tree, old and new alternating; a value is ``reduce``
-            of ``chunks`` calls, themselves alternating (old, new, old, new, ...). With
+            of ``chunks`` calls, themselves alternating (old, new, new, old, old, ...). With
             ``pin`` (single-threaded figures) both calls of a pair run on the same CPU,
             the CPUs taken in turn over the repeats: on a virtual machine one virtual
             CPU can be slower than another for minutes."""
@@ -219,8 +219,9 @@ def run_comparison(old_src: Path, new_src: Path, *, repeats: int = 7, quick: boo
                 res: dict[str, list[Any]] = {k: [] for k in LABELS}
                 wall = dict.fromkeys(LABELS, 0.0)
                 other: dict[str, float | None] = dict.fromkeys(LABELS, 0.0)
-                for _ in range(chunks):
-                    for k in LABELS:
+                for c in range(chunks):
+                    # old, new, then new, old: neither tree always goes second
+                    for k in (LABELS if (i * chunks + c) % 2 == 0 else LABELS[::-1]):
                         r, w, o = workers[k].timed_call(op, cpu, **args)
                         res[k].append(r)
                         wall[k] += w
@@ -288,8 +289,9 @@ def run_comparison(old_src: Path, new_src: Path, *, repeats: int = 7, quick: boo
                      "trees; runs / total wall time, including building the controllers",
             "cold_start": bm.REPRODUCE_QUICK + "; empty = fresh NUMBA_CACHE_DIR, warm = "
                           "the same again",
-            "order": "per figure, repeats alternate old, new, old, new, ..., and within "
-                     "a repeat its calls alternate too; pair ratios are new_i / old_i; "
+            "order": "per figure, the calls alternate between the trees (old, new, new, "
+                     "old, old, new, ...: neither always second), a repeat being several "
+                     "calls per tree (above); pair ratios are new_i / old_i of the repeats; "
                      "closed loop and step: both trees of a repeat on the same CPU, the "
                      "CPUs in turn over the repeats",
             "background_cpu_cores": "per repeat, CPU used by the rest of the machine "
