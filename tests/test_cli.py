@@ -16,7 +16,7 @@ import pytest
 from nsmc import metrics as mt
 from nsmc.cli import main
 from nsmc.experiments.paper import (
-    CONTROLLERS,
+    DEFAULT_CONTROLLERS,
     NSMC_VARIANTS,
     QUICK_DURATION,
     ROBUSTNESS_CONTROLLERS,
@@ -66,7 +66,7 @@ def test_metrics_json_shape(quick):
     assert isinstance(doc["nsmc_version"], str) and doc["nsmc_version"]
     assert doc["scenario"]["duration"] == QUICK_DURATION
     assert doc["window"] == {"final": [4.0, 8.0]}
-    assert list(doc["controllers"]) == list(CONTROLLERS)
+    assert list(doc["controllers"]) == list(DEFAULT_CONTROLLERS)
     for name, c in doc["controllers"].items():
         for k in CONTROLLER_KEYS:
             assert k in c, (name, k)
@@ -90,7 +90,7 @@ def test_metrics_json_agrees_with_the_saved_runs(quick):
     _, out = quick
     doc = json.loads((out / "metrics.json").read_text())
     w = tuple(doc["window"]["final"])
-    for name in CONTROLLERS:
+    for name in DEFAULT_CONTROLLERS:
         r = SimulationResult.load(out / "runs" / f"{name}.npz")
         c = doc["controllers"][name]
         np.testing.assert_allclose(c["rms_error"], mt.rms_error(r, w), rtol=1e-12)
@@ -111,9 +111,9 @@ def test_metrics_csv_rows(quick):
     _, out = quick
     with open(out / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == len(CONTROLLERS) * 2
+    assert len(rows) == len(DEFAULT_CONTROLLERS) * 2
     assert {(r["controller"], r["joint"]) for r in rows} == {
-        (n, j) for n in CONTROLLERS for j in ("base", "elbow")}
+        (n, j) for n in DEFAULT_CONTROLLERS for j in ("base", "elbow")}
     doc = json.loads((out / "metrics.json").read_text())
     for r in rows:
         j = 0 if r["joint"] == "base" else 1
@@ -122,7 +122,7 @@ def test_metrics_csv_rows(quick):
 
 def test_runs_load_back(quick):
     _, out = quick
-    names = [f"{n}.npz" for n in CONTROLLERS]
+    names = [f"{n}.npz" for n in DEFAULT_CONTROLLERS]
     names += [f"{n}_payload.npz" for n in ROBUSTNESS_CONTROLLERS]
     assert sorted(p.name for p in (out / "runs").glob("*.npz")) == sorted(names)
     sc = PaperScenario(duration=QUICK_DURATION)
@@ -157,7 +157,7 @@ def test_reproduce_help_explains_every_option(capsys):
     assert code == 0
     for opt in ("--out", "--duration", "--seed", "--controllers", "--quick"):
         assert opt in out
-    for name in CONTROLLERS:
+    for name in DEFAULT_CONTROLLERS:
         assert name in out
 
 

@@ -48,7 +48,8 @@ QUICK = PaperScenario(duration=QUICK_DURATION)
 def runs():
     """The quick scenario for every controller, and the payload runs (C6)."""
     nominal = {n: paper.run(QUICK, n) for n in CONTROLLERS}
-    payload = {n: paper.run(QUICK, n, payload=True) for n in paper.ROBUSTNESS_CONTROLLERS}
+    payload = {n: paper.run(QUICK, n, payload=True) for n in paper.ROBUSTNESS_CONTROLLERS
+               if n in CONTROLLERS}
     return nominal, payload
 
 

@@ -21,6 +21,7 @@ COMMANDS = [
     "nsmc.experiments.run_config",
     "nsmc.experiments.open_points",
     "nsmc.experiments.sweep",
+    "nsmc.experiments.table",
 ]
 
 

@@ -743,6 +743,8 @@ register_metric("hf_power_ratio", unit="1", title="HF power ratio")(
     lambda r, c: hf_power_ratio(r, c.window))
 register_metric("control_rms", unit="N m", title="RMS u (N m)")(
     lambda r, c: control_rms(r, c.window))
+register_metric("peak_control", unit="N m", title="max abs u (N m)", table=False)(
+    lambda r, c: np.max(np.abs(np.asarray(r.u, float)[window_slice(r, c.window)]), axis=0))
 register_metric("control_energy", unit="N^2 m^2 s", title="int u^2 dt", table=False)(
     lambda r, c: control_energy(r, c.window))
 register_metric("saturation_fraction", unit="1", title="saturated fraction")(

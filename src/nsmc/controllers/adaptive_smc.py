@@ -19,7 +19,7 @@ a nominal model U = U_eq + U_c, U_eq = M_hat (q_d'' + G_v^-1 G_p e') + h_hat as 
 Diagnostics: S, U_eq (zeros without a model), U_c, the G slot holds the surface and the K
 slot diag(K), the gains used at that sample. The learned state is the adapted gains
 (block ``"K"``). The default sizing rule (:meth:`AdaptiveSMC.build_for`) is in
-docs/baselines_adaptive_smc.md.
+docs/baselines/adaptive_smc.md.
 """
 
 from __future__ import annotations
@@ -216,7 +216,7 @@ class AdaptiveSMC(Controller):
 
 
 def adaptive_smc_gains(tau_max: Any, v: Any, omega: Any) -> dict[str, np.ndarray]:
-    """The default sizing rule (docs/baselines_adaptive_smc.md): eps = 0.1 v and
+    """The default sizing rule (docs/baselines/adaptive_smc.md): eps = 0.1 v and
     K_bar = tau_max omega / v (v, omega: the reference's peak velocity and time scale),
     K_init = 0.05 tau_max, mu = 0.01 tau_max, K_max = tau_max."""
     tau = np.asarray(tau_max, float)

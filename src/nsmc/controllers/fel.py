@@ -17,7 +17,7 @@ replaced by tau_pd (what the feedback still has to supply), by backpropagation:
 
 (rates per second, rectangle rule; hidden deltas use W_y before its update). This is
 NSMC's NN1 idea without the sliding mode: no switching term, no adapted gains.
-docs/baselines_fel.md gives the conditions, the sizing rule and the measurements.
+docs/baselines/fel.md gives the conditions, the sizing rule and the measurements.
 """
 
 from __future__ import annotations

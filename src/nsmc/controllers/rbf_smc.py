@@ -20,7 +20,7 @@ joints (M_ij(q_j) q_d,j'') are representable. W_hat has shape (m L^3, m), stored
 transposed (row j: output j's weights): for seven joints and L = 5, 875 features and
 6125 weights.
 
-docs/baselines_rbf_smc.md gives the equations, the source's conditions, the sizing rule
+docs/baselines/rbf_smc.md gives the equations, the source's conditions, the sizing rule
 and the measurements.
 """
 
@@ -43,7 +43,7 @@ MODIFICATIONS = {"e": 0, "sigma": 1}
 _PHI_SQ_PER_DIM = math.sqrt(math.pi)
 N_INPUTS = 3  # q_d, q_d', q_d'' of each joint
 
-#: the sizing rule's structural constants (docs/baselines_rbf_smc.md)
+#: the sizing rule's structural constants (docs/baselines/rbf_smc.md)
 RULE_LAMBDA = 20.0  # 1/s
 RULE_KD = 0.2  # K_D = 0.2 tau_max per rad/s of S
 RULE_K = 0.2  # K = 0.2 tau_max
@@ -216,7 +216,7 @@ class RBFSMC(Controller):
     @classmethod
     def build_for(cls, plant: Any, Ts: float, /, *, reference: Any = None,
                   nominal_scale: float = 1.0, **hyper: Any) -> RBFSMC:
-        """The sizing rule (docs/baselines_rbf_smc.md), from the torque limits, the
+        """The sizing rule (docs/baselines/rbf_smc.md), from the torque limits, the
         reference's range and the sample time; keys in ``hyper`` win:
 
         * G = [20 I, I]; K_D,i = 0.2 tau_max,i per rad/s, K_i = 0.2 tau_max,i,

@@ -22,7 +22,7 @@ Two regressors:
   structure (the regressor) is used, unless ``theta_init="model"`` starts theta_hat at
   its parameters. This variant's step runs in Python (:class:`SlotineLiModel`).
 
-docs/baselines_slotine_li.md gives the equations, the conditions, the sizing rule and
+docs/baselines/slotine_li.md gives the equations, the conditions, the sizing rule and
 the measurements.
 """
 

@@ -14,7 +14,7 @@ U_eq = M_hat (q_d'' + G_v^-1 G_p e') + h_hat as in :mod:`.smc`.
 
 Diagnostics: S, U_eq (zeros without a model), U_c, the G slot holds the surface, the K
 slot diag(k1). The learned state is v (block ``"v"``). The default sizing rule
-(:meth:`SuperTwisting.build_for`) and the conditions are in docs/baselines_super_twisting.md.
+(:meth:`SuperTwisting.build_for`) and the conditions are in docs/baselines/super_twisting.md.
 """
 
 from __future__ import annotations
@@ -204,7 +204,7 @@ def reference_scales(reference: Any, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def super_twisting_gains(tau_max: Any, Ts: float, omega: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The default sizing rule (docs/baselines_super_twisting.md): L = 0.1 tau_max omega
+    """The default sizing rule (docs/baselines/super_twisting.md): L = 0.1 tau_max omega
     (the assumed bound of the rate of the torque to be compensated, N m/s), k2 = 1.1 L,
     k1 = tau_max sqrt(Ts / 0.1 s)."""
     tau = np.asarray(tau_max, float)

@@ -15,7 +15,7 @@ switching term:
 The exponent 2 - p/q lies in (0, 1): U stays finite at e' = 0 (the singularity of the
 earlier terminal surface e' + beta sig(e)^(q/p), whose equivalent control carries
 |e|^(q/p - 1), is absent). On S = 0 the error reaches zero in finite time,
-t_s = p / (p - q) beta^(-q/p) |e(t_r)|^(1 - q/p). docs/baselines_terminal_smc.md gives
+t_s = p / (p - q) beta^(-q/p) |e(t_r)|^(1 - q/p). docs/baselines/terminal_smc.md gives
 the equations, the source's conditions, the sizing rule and the measurements.
 """
 
@@ -32,7 +32,7 @@ from ..trajectories import reference_bounds
 from .base import Capabilities, Controller, as_matrix, check_nominal, joint_count, nominal_model
 from .registry import register_controller
 
-#: the sizing rule's structural constants (docs/baselines_terminal_smc.md)
+#: the sizing rule's structural constants (docs/baselines/terminal_smc.md)
 RULE_P, RULE_Q = 7, 5
 RULE_LAMBDA = 20.0  # 1/s: slope the surface shares with S = 20 e + e' at |e'| = v_ref
 RULE_K_FRACTION = 0.2  # K = 0.2 tau_max
@@ -129,7 +129,7 @@ class TerminalSMC(Controller):
     @classmethod
     def build_for(cls, plant: Any, Ts: float, /, *, reference: Any = None,
                   nominal_scale: float = 1.0, **hyper: Any) -> TerminalSMC:
-        """The sizing rule (docs/baselines_terminal_smc.md), from the torque limits, the
+        """The sizing rule (docs/baselines/terminal_smc.md), from the torque limits, the
         reference's maximum speeds and a nominal model; keys in ``hyper`` win:
 
         * p/q = 7/5;

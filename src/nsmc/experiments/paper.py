@@ -70,8 +70,14 @@ QUICK_DURATION = 8.0
 
 CONTROLLERS = ("pd", "computed_torque", "smc_sign", "smc_sat", "smc_sigmoid",
                "smc_model_free", "nsmc", "nsmc_recommended")
+# the literature baselines NSMC is measured against (docs/baselines.md), each built for
+# the paper arm by its own sizing rule
+BASELINES = ("super_twisting", "adaptive_smc", "terminal_smc", "slotine_li", "rbf_smc",
+             "fel")
+# what `nsmc reproduce` runs by default
+DEFAULT_CONTROLLERS = CONTROLLERS + BASELINES
 # run a second time with the mid-run payload (C6)
-ROBUSTNESS_CONTROLLERS = ("nsmc", "nsmc_recommended", "smc_model_free")
+ROBUSTNESS_CONTROLLERS = ("nsmc", "nsmc_recommended", "smc_model_free") + BASELINES
 NSMC_VARIANTS = ("nsmc", "nsmc_recommended")
 
 
@@ -219,14 +225,14 @@ class PaperScenario:
             initial_error=list(self.initial_error), window=self.final_window(),
             variant_of=name if payload else None, variant="payload" if payload else None)
 
-    def scenarios(self, names: Sequence[str] = CONTROLLERS) -> list[Scenario]:
+    def scenarios(self, names: Sequence[str] = DEFAULT_CONTROLLERS) -> list[Scenario]:
         """Every run of a reproduction: each controller, then the payload runs of those in
         ROBUSTNESS_CONTROLLERS."""
         return ([self.scenario(n) for n in names]
                 + [self.scenario(n, payload=True) for n in names
                    if n in ROBUSTNESS_CONTROLLERS])
 
-    def experiment(self, names: Sequence[str] = CONTROLLERS) -> Experiment:
+    def experiment(self, names: Sequence[str] = DEFAULT_CONTROLLERS) -> Experiment:
         """How the pipeline reports a reproduction of ``names``."""
         shown = next((v for v in reversed(NSMC_VARIANTS) if v in names), None)
         note = (f"Figs. 8-18 show the `{shown}` run." if shown else

@@ -17,6 +17,7 @@ from typing import Any
 from ..errors import ConfigError
 from .paper import (
     CONTROLLERS,
+    DEFAULT_CONTROLLERS,
     DEFAULT_DURATION,
     QUICK_DURATION,
     ROBUSTNESS_CONTROLLERS,
@@ -29,7 +30,7 @@ DEFAULT_OUT = Path("results") / "paper"
 
 
 def reproduce(out_dir: str | Path, scenario: PaperScenario,
-              controllers: Sequence[str] = CONTROLLERS, *, progress: bool = True
+              controllers: Sequence[str] = DEFAULT_CONTROLLERS, *, progress: bool = True
               ) -> dict[str, Any]:
     """Run ``scenario`` for ``controllers``, write every output into ``out_dir``.
 
@@ -40,7 +41,8 @@ def reproduce(out_dir: str | Path, scenario: PaperScenario,
     scenario : PaperScenario
         The experiment.
     controllers : sequence of str
-        Names from :data:`nsmc.experiments.paper.CONTROLLERS` or any registered preset;
+        Names from :data:`nsmc.experiments.paper.DEFAULT_CONTROLLERS` (the paper's
+        comparison set and the literature baselines) or any registered preset;
         those in ``ROBUSTNESS_CONTROLLERS`` are also run with the mid-run payload.
     progress : bool
         Show a progress bar on stderr.
@@ -57,9 +59,10 @@ def reproduce(out_dir: str | Path, scenario: PaperScenario,
 
 # --- command line ------------------------------------------------------------------------
 def parse_controllers(value: str | None) -> list[str]:
-    """Controller names from ``a,b,...`` (None: the paper's set), validated, order kept."""
+    """Controller names from ``a,b,...`` (None: the paper's set and the baselines),
+    validated, order kept."""
     if value is None:
-        return list(CONTROLLERS)
+        return list(DEFAULT_CONTROLLERS)
     names = [s.strip() for s in value.split(",")]
     known = controller_names()
     allowed = f"comma-separated names from: {', '.join(known)}"
@@ -121,7 +124,9 @@ def register(subparsers: Any) -> None:
                         "default 0")
     p.add_argument("--controllers", metavar="A,B,...", default=None,
                    help=f"comma-separated controllers to run (default: the paper's set "
-                        f"{', '.join(CONTROLLERS)}; any registered preset may be named); "
+                        f"{', '.join(CONTROLLERS)} and the literature baselines "
+                        f"{', '.join(DEFAULT_CONTROLLERS[len(CONTROLLERS):])}; any "
+                        f"registered preset may be named); "
                         f"claims whose runs are missing are reported as not evaluated")
     p.add_argument("--quick", action="store_true",
                    help=f"short run ({QUICK_DURATION:g} s simulated) for a smoke test; "
