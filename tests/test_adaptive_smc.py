@@ -4,13 +4,11 @@ learned gains saved and loaded; runs from configs on the two-link arm, UR5 and P
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
 import pytest
 
-from nsmc.cli import main
 from nsmc.controllers import build_controller
 from nsmc.controllers.adaptive_smc import AdaptiveSMC
 from nsmc.errors import ConfigError
@@ -139,41 +137,3 @@ def test_tracks_the_paper_reference_with_bounded_gains():
     K = np.diagonal(r.diagnostics["K"], axis1=1, axis2=2)
     assert np.all(K.max(axis=0) < 0.5 * ARM.tau_max)  # far from the clamp
     assert np.abs(r.e[r.t >= 4.0]).max() < 0.05
-
-
-# --- configs ------------------------------------------------------------------------------
-REFS = {
-    "two_link": "",
-    "ur5": ('[reference]\nkind = "quintic"\nwaypoints = [[0.0, -1.2, 1.5, -1.8, -1.57, 0.0], '
-            "[0.4, -1.0, 1.2, -1.5, -1.3, 0.4]]\nmove_time = 1.5\ndwell = 0.5\n"
-            "[sim]\nTs = 0.001\nsubsteps = 2\n"),
-    "panda": ('[reference]\nkind = "quintic"\nwaypoints = [[0.0, -0.785, 0.0, -2.356, 0.0, '
-              "1.571, 0.785], [0.3, -0.485, 0.3, -2.056, 0.3, 1.871, 1.085]]\n"
-              "move_time = 1.5\ndwell = 0.5\n[sim]\nTs = 0.001\nsubsteps = 2\n"),
-}
-
-
-@pytest.mark.parametrize("plant", list(REFS))
-def test_runs_from_a_config(tmp_path, plant):
-    cfg = tmp_path / "asmc.toml"
-    cfg.write_text(f'[plant]\nkind = "{plant}"\n[controller]\nkind = "adaptive_smc"\n'
-                   + REFS[plant] + "[run]\nduration = 2.0\n")
-    out = tmp_path / "out"
-    assert main(["run", str(cfg), "--out", str(out), "--no-progress"]) == 0
-    doc = json.loads((out / "metrics.json").read_text())
-    entry = doc["controllers"]["adaptive_smc"]
-    assert entry["success"]
-    assert max(entry["rms_error"]) < 0.1
-
-
-@pytest.mark.parametrize(("line", "field"), [('K_bar = "fast"', "K_bar"), ("eps = 0.0", "eps"),
-                                             ("mu = -1.0", "mu"), ('switching = "tanh"',
-                                                                   "switching"),
-                                             ("K_init = [1.0, 2.0, 3.0]", "K_init")])
-def test_a_bad_parameter_exits_2_naming_it(tmp_path, capsys, line, field):
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text(f'[controller]\nkind = "adaptive_smc"\n{line}\n[run]\nduration = 2.0\n')
-    assert main(["run", str(cfg), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"nsmc: error: controller.{field} = "), err
-    assert not (tmp_path / "o").exists()

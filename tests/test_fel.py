@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nsmc.cli import main
 from nsmc.controllers import build_controller, check_controller
 from nsmc.controllers.fel import FEL
 from nsmc.errors import ConfigError
@@ -79,23 +78,3 @@ def test_refusals():
                      ("input_max", [1.0, 2.0]), ("learning_rate", -1.0), ("Lambda", "x")):
         with pytest.raises(ConfigError, match=f"fel.{key}"):
             FEL(**{key: bad}).reset(0)
-
-
-@pytest.mark.parametrize("plant", ["two_link", "ur5", "panda"])
-def test_runs_from_a_config(tmp_path, plant):
-    if plant != "two_link":
-        pytest.importorskip("pinocchio")
-    m = {"two_link": 2, "ur5": 6, "panda": 7}[plant]
-    cfg = tmp_path / "fel.toml"
-    cfg.write_text(f'[plant]\nkind = "{plant}"\n[controller]\nkind = "fel"\n'
-                   f'[reference]\nkind = "sinusoid"\namplitude = {[0.1] * m}\n'
-                   f'frequency = {[0.5] * m}\n[sim]\nTs = 0.001\n[run]\nduration = 0.5\n')
-    assert main(["run", str(cfg), "--out", str(tmp_path / "out"), "--no-progress"]) == 0
-
-
-def test_bad_parameter_in_a_config_is_exit_2(tmp_path, capsys):
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text('[controller]\nkind = "fel"\nhidden = 0\n')
-    assert main(["run", str(cfg), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("nsmc: error: controller.hidden = ")

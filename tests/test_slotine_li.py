@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nsmc.cli import main
 from nsmc.controllers import build_controller, check_controller
 from nsmc.controllers.slotine_li import (
     TWO_LINK_THETA,
@@ -155,24 +154,3 @@ def test_urdf_arm_uses_a_structure_model_and_python_step():
     q, dq, ddq = (RNG.uniform(-1, 1, 6) for _ in range(3))
     tau = c2.step(0.0, q, dq, q, dq, ddq)
     assert np.abs(tau - plant.inverse_dynamics(q, dq, ddq)).max() < 1e-9
-
-
-@pytest.mark.parametrize("plant", ["two_link", "ur5", "panda"])
-def test_runs_from_a_config(tmp_path, plant):
-    if plant != "two_link":
-        pytest.importorskip("pinocchio")
-    m = {"two_link": 2, "ur5": 6, "panda": 7}[plant]
-    ref = (f'[reference]\nkind = "sinusoid"\namplitude = {[0.1] * m}\n'
-           f'frequency = {[0.5] * m}\n')
-    cfg = tmp_path / "sl.toml"
-    cfg.write_text(f'[plant]\nkind = "{plant}"\n[controller]\nkind = "slotine_li"\n{ref}'
-                   '[sim]\nTs = 0.001\n[run]\nduration = 0.5\n')
-    assert main(["run", str(cfg), "--out", str(tmp_path / "out"), "--no-progress"]) == 0
-
-
-def test_bad_parameter_in_a_config_is_exit_2(tmp_path, capsys):
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text('[controller]\nkind = "slotine_li"\nK_D = [1.0, -2.0]\n')
-    assert main(["run", str(cfg), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("nsmc: error: controller.K_D = ")

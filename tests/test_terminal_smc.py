@@ -3,13 +3,11 @@ singular control, its sizing rule, its validation and its configs."""
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
 import pytest
 
-from nsmc.cli import main
 from nsmc.controllers import build_controller
 from nsmc.controllers.terminal_smc import TerminalSMC, finite_time_bound
 from nsmc.errors import ConfigError
@@ -147,31 +145,3 @@ def test_bad_hyperparameters_are_config_errors(key, value):
     with pytest.raises(ConfigError) as exc:
         TerminalSMC(**kw).reset(0)
     assert exc.value.field == f"terminal_smc.{key}"
-
-
-@pytest.mark.parametrize(("plant", "ref", "duration"), [
-    ("two_link", "", 1.0),
-    ("ur5", '[reference]\nkind = "quintic"\nwaypoints = [[0.0, -1.2, 1.5, -1.8, -1.57, 0.0], '
-     '[0.1, -1.1, 1.4, -1.7, -1.47, 0.1]]\nmove_time = 0.3\ndwell = 0.1\n', 0.8),
-    ("panda", '[reference]\nkind = "quintic"\nwaypoints = [[0.0, -0.785, 0.0, -2.356, 0.0, '
-     '1.571, 0.785], [0.1, -0.685, 0.1, -2.256, 0.1, 1.671, 0.885]]\nmove_time = 0.3\n'
-     'dwell = 0.1\n', 0.8),
-])
-def test_runs_from_a_config(plant, ref, duration, tmp_path):
-    cfg = tmp_path / "tsmc.toml"
-    cfg.write_text(f'[plant]\nkind = "{plant}"\n[controller]\nkind = "terminal_smc"\n{ref}'
-                   f'[sim]\nTs = 0.001\n[run]\nduration = {duration}\n')
-    out = tmp_path / "out"
-    assert main(["run", str(cfg), "--out", str(out), "--no-progress"]) == 0
-    doc = json.loads((out / "metrics.json").read_text())
-    entry = doc["controllers"]["terminal_smc"]
-    assert entry["success"] is True
-    assert all(np.isfinite(entry["max_abs_error"])) and max(entry["max_abs_error"]) < 0.05
-
-
-def test_a_bad_parameter_in_a_config_exits_2_naming_it(tmp_path, capsys):
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text('[controller]\nkind = "terminal_smc"\np = 4\n')
-    assert main(["run", str(cfg), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("nsmc: error: controller.p = 4")

@@ -5,12 +5,13 @@ and ``error_model="numpy"`` (a division by zero gives inf/nan, which the simulat
 reports as a non-finite torque, instead of raising inside a loop).
 
 A compiled loop that must run *any* registered controller step cannot take the step
-as an argument (a numba dispatcher's type carries a per-process identity, so the loop
-would never be found in the cache) nor branch over a hand-kept list of kinds (closed
-for extension). It takes a :class:`KernelRef` instead: a tiny object whose numba type
-is named after the kernel *and a digest of the source files it compiles from*.
-:func:`call_kernel` is resolved at compile time from that type to the registered
-kernel, so
+as a plain argument (a numba dispatcher's type is keyed on the dispatcher object, which
+differs in every process, so the loop would never be found in the cache) nor branch
+over a hand-kept list of kinds (closed for extension). It takes a :class:`KernelRef`
+instead: the kernel, whose numba type is a dispatcher type keyed on the kernel's name
+*and a digest of the source files it compiles from*. Calling ``ref(...)`` in the loop
+is a direct call of the kernel (an overload layer in between cost ~0.13 us per call,
+measured), so
 
 * one loop serves every controller, each a cached specialisation of it, and a new
   controller needs no edit of the loop;
@@ -29,9 +30,9 @@ from typing import Any
 
 from numba import njit, types
 from numba.core.registry import CPUDispatcher
-from numba.extending import NativeValue, models, overload, register_model, typeof_impl, unbox
+from numba.extending import NativeValue, models, register_model, typeof_impl, unbox
 
-__all__ = ["KernelRef", "call_kernel", "kernel", "source_digest", "source_files"]
+__all__ = ["KernelRef", "kernel", "source_digest", "source_files"]
 
 
 def kernel(fn: Callable[..., Any] | None = None, *, inline: bool = False,
@@ -101,19 +102,26 @@ def source_digest(*kernels: Any, files: tuple[Path, ...] = ()) -> str:
 # --------------------------------------------------------------------------------------
 # KernelRef: a kernel passed to a compiled loop by type
 # --------------------------------------------------------------------------------------
-_KERNELS: dict[str, Any] = {}
+class KernelRefType(types.Dispatcher):
+    """numba type of a :class:`KernelRef`: the type of a compiled function (so a loop
+    calls it directly, as if it named the kernel), identified by the kernel's key
+    instead of the dispatcher object's identity (which differs in every process and
+    would defeat numba's on-disk cache)."""
 
-
-class KernelRefType(types.Opaque):
-    """numba type of a :class:`KernelRef`; its name is the kernel's key."""
-
-    def __init__(self, key: str) -> None:
+    def __init__(self, dispatcher: Any, key: str) -> None:
         self.kernel_key = key
-        super().__init__(name=f"KernelRef({key})")
+        super().__init__(dispatcher)
+        self.name = f"KernelRef({key})"
 
     @property
-    def key(self) -> str:
+    def key(self) -> str:  # type: ignore[override]
         return self.kernel_key
+
+    def __eq__(self, other: object) -> bool:
+        return type(self) is type(other) and self.key == other.key  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash(self.key)
 
 
 register_model(KernelRefType)(models.OpaqueModel)
@@ -125,14 +133,17 @@ def _unbox_kernel_ref(typ: Any, obj: Any, c: Any) -> Any:
 
 
 class KernelRef:
-    """A reference to a compiled kernel that compiled loops dispatch on by type.
+    """A reference to a compiled kernel that compiled loops call, typed by its key.
+
+    In compiled code ``ref(...)`` calls the kernel directly (no indirection: the
+    same machine code as naming the kernel).
 
     Parameters
     ----------
     name : str
         A readable name (the registry's kind, e.g. ``"nsmc"``).
     fn : numba dispatcher
-        The kernel; called by :func:`call_kernel` with the loop's arguments.
+        The kernel.
     files : tuple of path
         Further source files compiled into the loop alongside this kernel (e.g. the
         plant's kernels): a change in any of them also changes the key.
@@ -142,11 +153,13 @@ class KernelRef:
         self.name = name
         self.fn = fn
         self.key = f"{name}:{source_digest(fn, files=files)}"
-        _KERNELS[self.key] = fn
-        self.numba_type = KernelRefType(self.key)
+        self.numba_type = KernelRefType(fn, self.key)
 
     def __repr__(self) -> str:
         return f"KernelRef({self.key!r})"
+
+    def __call__(self, *args: Any) -> Any:
+        return self.fn(*args)
 
     def __reduce__(self) -> tuple[Any, ...]:
         # rebuilt by name in another process (Dask workers): the same source, same key
@@ -163,24 +176,3 @@ def _rebuild_ref(name: str, module: str, fn_name: str) -> KernelRef:
 @typeof_impl.register(KernelRef)
 def _typeof_kernel_ref(val: KernelRef, c: Any) -> KernelRefType:
     return val.numba_type
-
-
-def call_kernel(ref, *args):  # type: ignore[no-untyped-def]
-    """In compiled code: call the kernel that ``ref`` refers to with ``args``.
-
-    From Python, call ``ref.fn(*args)`` instead; this stub exists for numba.
-    """
-    return ref.fn(*args)
-
-
-@overload(call_kernel, jit_options={"cache": True})  # type: ignore[typeddict-unknown-key]
-def _call_kernel_impl(ref, *args):  # type: ignore[no-untyped-def]  # numba compares the
-    # typing and implementation signatures literally: no annotations here
-    if not isinstance(ref, KernelRefType):
-        return None
-    fn = _KERNELS[ref.kernel_key]
-
-    def impl(ref, *args):  # type: ignore[no-untyped-def]
-        return fn(*args)
-
-    return impl

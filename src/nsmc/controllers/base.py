@@ -99,6 +99,7 @@ class Controller(ABC):
     _fast: Any
     _in_place: bool  # the nominal model fills M and h in place (InPlaceDynamics)
     _shape: tuple[int] | None  # (m,) once reset
+    _fast_checks: bool  # the reduced entry checks input lengths itself
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Controller:
         from .registry import spec_of
@@ -112,6 +113,7 @@ class Controller(ABC):
         obj.params_ = None
         obj.state_ = None
         obj._shape = None  # (m,) once reset: step refuses anything before that
+        obj._fast_checks = False
         return obj
 
     def _store(self, **hyper: Any) -> None:
@@ -208,6 +210,7 @@ class Controller(ABC):
         self._kernel = spec.kernel if spec is not None else None
         # the reduced entry passes no model terms: not for an instance that uses a model
         self._fast = spec.fast_step if spec is not None and not self.needs_model else None
+        self._fast_checks = self._fast is not None and spec is not None and spec.fast_step_checks
         # decided once here: a runtime protocol check costs microseconds per step
         self._in_place = isinstance(getattr(self, "nominal", None), InPlaceDynamics)
         return self
@@ -245,8 +248,18 @@ class Controller(ABC):
             Reference position (rad), velocity (rad/s), acceleration (rad/s^2).
         """
         # The kernels index m-element buffers without bounds checks: a shorter array
-        # would be read past its end. One tuple comparison per argument keeps the check
-        # to a fraction of the step's cost; anything else goes to the careful path.
+        # would be read past its end. A reduced entry that checks lengths itself costs
+        # nothing more; otherwise one tuple comparison per argument, and anything
+        # unusual goes to the careful path, which names the argument.
+        if self._fast_checks:
+            if len(ddqd) != self._shape[0]:  # type: ignore[index]  # unused by the entry
+                self._checked_inputs(q, dq, qd, dqd, ddqd)
+            try:
+                self._fast(self.params_, self.state_, q, dq, qd, dqd, self._tau, self._diag)
+            except Exception:
+                self._checked_inputs(q, dq, qd, dqd, ddqd)  # raises for a bad input
+                raise
+            return self._tau
         shape = self._shape
         try:
             ok = (q.shape == shape and dq.shape == shape and qd.shape == shape

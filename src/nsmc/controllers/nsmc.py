@@ -151,6 +151,8 @@ def nsmc_s_offsets(m):
 @kernel
 def nsmc_fast_step(p, s, q, dq, qd, dqd, tau, diag):
     m = int(p[NP_M])
+    if len(q) != m or len(dq) != m or len(qd) != m or len(dqd) != m:
+        raise ValueError("an input's length is not n_joints")  # Controller.step names it
     # A literal m = 2 (the paper's arm) gives LLVM constant trip counts and offsets to
     # unroll with; the floating-point operations and their order are the same.
     if m == 2:
@@ -310,12 +312,19 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
 
 @kernel
 def nsmc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
-    """The uniform-signature entry of the compiled loops (t, q_d'' and the model unused)."""
-    nsmc_fast_step(p, s, q, dq, qd, dqd, tau, diag)
+    """The uniform-signature entry of the compiled loops (t, q_d'' and the model unused):
+    the body of nsmc_fast_step rather than a call of it, as each call level passes every
+    array argument's full descriptor (~0.04 us per sample in the closed loop)."""
+    m = int(p[NP_M])
+    if m == 2:
+        nsmc_core(p, s, q, dq, qd, dqd, tau, diag, 2)
+    else:
+        nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m)
 
 
 # --------------------------------------------------------------------------------------
-@register_controller("nsmc", kernel=nsmc_step, fast_step=nsmc_fast_step, preset=False)
+@register_controller("nsmc", kernel=nsmc_step, fast_step=nsmc_fast_step,
+                     fast_step_checks=True, preset=False)
 class NSMC(Controller):
     """Neuro sliding mode controller for m joints.
 

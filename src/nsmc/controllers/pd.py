@@ -16,6 +16,8 @@ from .registry import register_controller
 @kernel
 def pd_fast_step(p, s, q, dq, qd, dqd, tau, diag):
     m = int(p[0])
+    if len(q) != m or len(dq) != m or len(qd) != m or len(dqd) != m:
+        raise ValueError("an input's length is not n_joints")  # Controller.step names it
     for i in range(m):
         tau[i] = p[1 + i] * (qd[i] - q[i]) + p[1 + m + i] * (dqd[i] - dq[i])
     for i in range(diag.size):
@@ -24,7 +26,13 @@ def pd_fast_step(p, s, q, dq, qd, dqd, tau, diag):
 
 @kernel
 def pd_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
-    pd_fast_step(p, s, q, dq, qd, dqd, tau, diag)
+    # the body of pd_fast_step, not a call of it: each call level passes every array
+    # argument's full descriptor, measurable in the closed loop
+    m = int(p[0])
+    for i in range(m):
+        tau[i] = p[1 + i] * (qd[i] - q[i]) + p[1 + m + i] * (dqd[i] - dq[i])
+    for i in range(diag.size):
+        diag[i] = 0.0
 
 
 def pd_gains(name: str, Kp: Any, Kd: Any, m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -38,7 +46,7 @@ def pd_gains(name: str, Kp: Any, Kd: Any, m: int) -> tuple[np.ndarray, np.ndarra
     return out[0], out[1]
 
 
-@register_controller("pd", kernel=pd_step, fast_step=pd_fast_step)
+@register_controller("pd", kernel=pd_step, fast_step=pd_fast_step, fast_step_checks=True)
 class PD(Controller):
     """Independent-joint PD: tau = Kp e + Kd e'.
 
@@ -67,6 +75,21 @@ class PD(Controller):
         inertia = np.asarray(inertia, dtype=float)
         return cls(n_joints=inertia.size, Kp=inertia * omega**2,
                    Kd=2.0 * zeta * inertia * omega)
+
+    @classmethod
+    def build_for(cls, plant: Any, Ts: float, /, *, reference: Any = None,
+                  nominal_scale: float = 1.0, **hyper: Any) -> PD:
+        """The sizing rule: the linearisation at S = 0 of the model-free SMC that sizes
+        NSMC (K h(S) with K = 0.8 tau_max, h'(0) = 1/2, S = 20 e + e'), so
+        Kp = 8 tau_max N m/rad and Kd = 0.4 tau_max N m s/rad per joint."""
+        tau = np.asarray(plant.tau_max, float)
+        if not np.all(np.isfinite(tau)) and not {"Kp", "Kd"} <= set(hyper):
+            raise ConfigError("controller.Kp", None, "Kp and Kd (the plant has no finite "
+                                                     "torque limits to size them from)")
+        kw: dict[str, Any] = {"n_joints": int(plant.n_joints), "Kp": 8.0 * tau,
+                              "Kd": 0.4 * tau}
+        kw.update(hyper)
+        return cls(**kw)
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         m = joint_count("pd", self.n_joints)

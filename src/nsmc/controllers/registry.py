@@ -45,6 +45,9 @@ class ControllerSpec:
     fast_step : numba dispatcher or None
         Optional entry ``(p, s, q, dq, qd, dqd, tau, diag)`` for laws that need
         neither t, q_d'' nor a model (fewer arguments, less call overhead from Python).
+    fast_step_checks : bool
+        The fast entry itself raises ValueError when an input's length is not m (so
+        ``Controller.step`` skips its own, slower, check on that path).
     reference : callable or None
         ``reference(controller, seed) -> step`` building an independent numpy
         implementation (:mod:`nsmc.reference`), called ``step(q, dq, qd, dqd, ddqd)``.
@@ -57,6 +60,7 @@ class ControllerSpec:
     kernel: Any
     fast_step: Any = None
     reference: Callable[..., Any] | None = None
+    fast_step_checks: bool = False
     ref: KernelRef = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -86,6 +90,7 @@ _PRESETS: dict[str, Preset] = {}
 
 
 def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
+                        fast_step_checks: bool = False,
                         reference: Callable[..., Any] | None = None,
                         preset: bool = True) -> Callable[[type[Any]], type[Any]]:
     """Class decorator registering a controller and its compiled step.
@@ -98,6 +103,8 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
         Compiled step of the uniform signature (see the module docstring).
     fast_step : numba dispatcher, optional
         Reduced entry for Python calls (see :class:`ControllerSpec`).
+    fast_step_checks : bool
+        The reduced entry checks its inputs' lengths itself (see :class:`ControllerSpec`).
     reference : callable, optional
         Builder of an independent numpy implementation.
     preset : bool
@@ -112,7 +119,8 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
                 raise ValueError(f"controller kind {kind!r} is already registered by "
                                  f"{other.cls.__name__}")
         cls.kind = kind
-        _BY_CLASS[cls] = ControllerSpec(kind, cls, kernel, fast_step, reference)
+        _BY_CLASS[cls] = ControllerSpec(kind, cls, kernel, fast_step, reference,
+                                        fast_step_checks)
         if preset and kind not in _PRESETS:
             register_preset(kind, cls, cls.build_for, description=_first_line(cls))
         return cls

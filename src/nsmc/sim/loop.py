@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import prange
 
-from ..compiled import KernelRef, call_kernel, kernel, source_files
+from ..compiled import KernelRef, kernel, source_files
 from ..plants.two_link import arm_bias, arm_mass_matrix, arm_rk4_step
 
 # the arm's kernels compiled into the loop beside the controller's
@@ -188,7 +188,7 @@ def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, need
         if needs_model:
             arm_mass_matrix(pn, qm, M)
             arm_bias(pn, qm, dqm, h)
-        call_kernel(ref, cp, cs, ts[k], qm, dqm, qd[k], dqd[k], ddqd[k], M, h, tau_cmd, diag)
+        ref(cp, cs, ts[k], qm, dqm, qd[k], dqd[k], ddqd[k], M, h, tau_cmd, diag)
         actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied)
         bad = record_sample(k if record else 0, x, applied, tau_cmd, qm, dqm, diag, out_q,
                             out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag)
