@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
@@ -65,6 +66,16 @@ def _tidy_all(fig: Figure) -> Figure:
 def _joint_label(names: Sequence[str] | None, i: int) -> str:
     """Joint i's name (as the plant names it, recorded in the result)."""
     return str(names[i]) if names is not None and i < len(names) else f"joint {i + 1}"
+
+
+def _palette(n: int, total: int) -> Any:
+    """Colour of curve n of ``total``: matplotlib's default cycle up to 10 curves, else
+    the 20 colours of tab20 (dark shades first), so no two controllers share one."""
+    if total <= 10:
+        return f"C{n % 10}"
+    colors = matplotlib.colormaps["tab20"].colors
+    order = list(range(0, 20, 2)) + list(range(1, 20, 2))
+    return colors[order[n % 20]]
 
 
 def _style(i: int) -> dict[str, Any]:
@@ -386,7 +397,7 @@ def _compare(results: dict[str, SimulationResult], signal: str, ylabel: str, tit
                 if not k.any():
                     continue
                 tt, yy = envelope(r.t[k], Y[k, j], 3000)
-                color = f"C{n % 10}"
+                color = _palette(n, len(results))
                 if name in banded:
                     # min/max band of the switching torque, drawn behind the others
                     ax.fill_between(tt[0::2], yy[0::2], yy[1::2], color=color, alpha=0.12,
@@ -448,7 +459,8 @@ def fig_learning_curves(curves: dict[str, np.ndarray], period: float,
         for n, (name, c) in enumerate(curves.items()):
             t = (np.arange(c.shape[0]) + 1) * period
             ax.semilogy(t, c[:, j], marker="." if c.shape[0] < 30 else None,
-                        color=f"C{n % 10}", linestyle=_style(j)["linestyle"], label=name)
+                        color=_palette(n, len(curves)), linestyle=_style(j)["linestyle"],
+                        label=name)
         ax.set_title(f"{_joint_label(joint_names, j)} joint", fontsize=10)
         ax.set_xlabel("end of cycle (s)")
         ax.set_ylabel(f"RMS e{j + 1} over the cycle (rad)")
