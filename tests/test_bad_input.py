@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -220,3 +221,63 @@ def test_library_reset_validates_n_joints_first(cls, n_joints):
     with pytest.raises(ConfigError) as exc:
         getattr(nsmc.controllers, cls)(n_joints=n_joints).reset(0)
     assert exc.value.field.endswith(".n_joints")
+
+
+# --- filesystem errors: one line naming the path, exit 2 -------------------------------------
+def _one_line_exit_2(argv, capsys, fragment):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("nsmc: error: ") and fragment in err[0], err
+
+
+def test_output_below_a_file_is_one_line(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[run]\nduration = 8.0\n")
+    (tmp_path / "afile").write_text("x")
+    _one_line_exit_2(["run", str(cfg), "--out", str(tmp_path / "afile" / "sub"),
+                      "--no-progress"], capsys, "afile")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
+def test_unwritable_output_folder_is_one_line(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[run]\nduration = 8.0\n")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        _one_line_exit_2(["run", str(cfg), "--out", str(locked / "o"), "--no-progress"],
+                         capsys, "locked")
+    finally:
+        locked.chmod(0o700)
+
+
+def test_config_not_utf8_is_one_line(tmp_path, capsys):
+    cfg = tmp_path / "latin1.toml"
+    cfg.write_bytes("[run]\n# caf\xe9\nduration = 8.0\n".encode("latin-1"))
+    _one_line_exit_2(["run", str(cfg), "--out", str(tmp_path / "o")], capsys, "UTF-8")
+
+
+def test_config_that_is_a_folder_is_one_line(tmp_path, capsys):
+    _one_line_exit_2(["run", str(tmp_path), "--out", str(tmp_path / "o")], capsys, "CONFIG")
+
+
+# --- resource limits: refused before anything is allocated ------------------------------------
+@pytest.mark.parametrize(("text", "fragment"), [
+    ("[run]\nduration = 1e12\n", "GiB"),
+    ("[sim]\nTs = 1e-12\n[run]\nduration = 8.0\n", "GiB"),
+    ("[sim]\nsubsteps = 1000000000\n[run]\nduration = 8.0\n", "integration steps"),
+    ("[run]\nduration = nan\n", "duration"),
+])
+def test_runs_beyond_the_limits_are_refused_with_the_estimate(tmp_path, capsys, text,
+                                                              fragment):
+    cfg = tmp_path / "big.toml"
+    cfg.write_text(text)
+    _one_line_exit_2(["run", str(cfg), "--out", str(tmp_path / "o"), "--no-progress"],
+                     capsys, fragment)
+    assert not (tmp_path / "o").exists()
+
+
+def test_reproduce_beyond_the_limits_is_refused(tmp_path, capsys):
+    _one_line_exit_2(["reproduce", "--duration", "1e12", "--out", str(tmp_path / "o"),
+                      "--no-progress"], capsys, "duration")

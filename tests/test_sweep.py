@@ -94,3 +94,26 @@ def test_cli_sweep_and_bad_scheduler(tmp_path, capsys):
                  "carrier-pigeon"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--scheduler" in err[0]
+
+
+@pytest.mark.parametrize(("grid", "field"), [
+    ({"controller.mu": [0.1, 0.1, 0.2]}, "sweep.controller.mu"),
+    ({"sweep.x": [1, 2]}, "sweep.sweep.x"),
+    ({"plantt.payload": [1.0, 2.0]}, "sweep.plantt.payload"),
+])
+def test_sweep_bookkeeping_errors_are_refused(grid, field):
+    with pytest.raises(ConfigError) as exc:
+        expand({"run": {"duration": 8.0}, "sweep": grid})
+    assert exc.value.field == field
+
+
+def test_a_sweep_with_failed_points_exits_1(tmp_path, capsys):
+    from nsmc.cli import main
+
+    cfg = tmp_path / "s.toml"
+    cfg.write_text('[run]\nduration = 8.0\n[disturbance]\nkind = "step"\nstart = 6.0\n'
+                   "[sweep]\n\"disturbance.amplitude\" = [[0.0, 0.0], [1e7, 0.0]]\n")
+    code = main(["sweep", str(cfg), "--out", str(tmp_path / "o"), "--scheduler",
+                 "synchronous", "--no-progress"])
+    assert code == 1
+    assert "1 of 2 points failed" in capsys.readouterr().err

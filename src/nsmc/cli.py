@@ -60,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"nsmc: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output folder not writable, a path through a file, ...
+        where = exc.filename if exc.filename is not None else ""
+        print(f"nsmc: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("nsmc: interrupted", file=sys.stderr)
         return 130

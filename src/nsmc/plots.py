@@ -73,7 +73,7 @@ def _palette(n: int, total: int) -> Any:
     the 20 colours of tab20 (dark shades first), so no two controllers share one."""
     if total <= 10:
         return f"C{n % 10}"
-    colors = matplotlib.colormaps["tab20"].colors
+    colors = matplotlib.colormaps["tab20"].colors  # type: ignore[attr-defined]  # a ListedColormap
     order = list(range(0, 20, 2)) + list(range(1, 20, 2))
     return colors[order[n % 20]]
 

@@ -338,9 +338,13 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise ConfigError("CONFIG", str(path), "an existing TOML file")
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("CONFIG", str(path), f"valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise ConfigError("CONFIG", str(path), "a UTF-8 text file") from None
+    except OSError as exc:
+        raise ConfigError("CONFIG", str(path), f"a readable file ({exc.strerror})") from None
 
 
 def load_config(path: str | Path) -> Scenario:

@@ -32,7 +32,7 @@ from ..io import atomic_write_text, to_jsonable
 from ..metrics import DEFAULT_BOUNDARY_LAYER, METRICS, MetricContext, evaluate
 from ..plants.base import Plant
 from ..report import metrics_csv, metrics_json, report_markdown
-from ..sim import SimOptions, SimulationResult, simulate
+from ..sim import SimOptions, SimulationResult, run_samples, simulate
 from ..trajectories import Reference, final_cycle
 
 
@@ -243,6 +243,8 @@ def run_experiment(scenarios: Sequence[Scenario], out_dir: str | Path, experimen
     t_start = time.perf_counter()
     if not scenarios:
         raise ValueError("run_experiment needs at least one scenario")
+    for sc in scenarios:  # refuse an impossible run before anything is written
+        run_samples(sc.duration, sc.options, int(sc.plant.n_joints))
     out = Path(out_dir)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     results: dict[str, SimulationResult] = {}

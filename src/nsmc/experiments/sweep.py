@@ -28,6 +28,7 @@ import hashlib
 import io
 import itertools
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -57,9 +58,19 @@ def expand(spec: dict[str, Any]) -> list[dict[str, Any]]:
     grid = spec.pop("sweep", None)
     if not isinstance(grid, dict) or not grid:
         raise ConfigError("sweep", grid, "a [sweep] table of 'section.key' = [values, ...]")
+    from .config import SECTIONS
+
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
             raise ConfigError(f"sweep.{k}", v, "a non-empty list of values")
+        section = k.split(".")[0]
+        if section not in SECTIONS or section == "sweep":
+            raise ConfigError(f"sweep.{k}", v, "a key 'section.name' of a config section: "
+                              + ", ".join(s for s in SECTIONS if s != "sweep"))
+        seen = [json.dumps(x, sort_keys=True) for x in v]
+        if len(set(seen)) != len(seen):
+            raise ConfigError(f"sweep.{k}", v, "distinct values (a repeated value is the "
+                                               "same point)")
     keys = list(grid)
     points = []
     for combo in itertools.product(*(grid[k] for k in keys)):
@@ -208,4 +219,8 @@ def _main(args: Any) -> int:
     print(f"{path.stem}: {res['n_points']} points ({res['n_run_now']} run now, "
           f"{res['n_points'] - res['n_run_now']} from earlier), {ok} successful; "
           f"wrote {out}/sweep.csv")
+    if ok < res["n_points"]:
+        print(f"nsmc sweep: {res['n_points'] - ok} of {res['n_points']} points failed "
+              f"(their messages are in sweep.csv and points/)", file=sys.stderr)
+        return 1
     return 0

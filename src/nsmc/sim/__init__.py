@@ -2,7 +2,7 @@
 
 from .options import SimOptions
 from .result import BatchResult, LoopState, SimulationError, SimulationResult
-from .simulator import simulate, simulate_batch
+from .simulator import run_samples, simulate, simulate_batch
 
 __all__ = ["BatchResult", "LoopState", "SimOptions", "SimulationError", "SimulationResult",
-           "simulate", "simulate_batch"]
+           "run_samples", "simulate", "simulate_batch"]

@@ -99,11 +99,44 @@ def _compiled_applies(plant: Any, controller: Controller, opts: SimOptions) -> b
     return opts.change_plant is None or type(opts.change_plant) is TwoLinkArm
 
 
-def _grid(duration: float, Ts: float) -> int:
-    N = int(round(duration / Ts))
-    if N < 1 or not np.isfinite(duration):
+#: what one run may allocate for its records, bytes, and integrate, RK4 steps (beyond
+#: either the run is refused before anything is allocated, with the estimate)
+MAX_RUN_BYTES = 8 * 2**30
+MAX_RUN_STEPS = 2 * 10**9
+
+
+def run_samples(duration: float, options: SimOptions, n_joints: int, runs: int = 1) -> int:
+    """Samples of a run of ``duration`` s under ``options``, after the checks
+    :func:`simulate` makes before allocating anything (ConfigError if the duration is
+    not a finite number >= Ts, or the records or the integration exceed the limits)."""
+    return _grid(duration, options.Ts, n_joints, options.substeps, runs,
+                 options.disturbance is not None)
+
+
+def _grid(duration: float, Ts: float, m: int = 2, substeps: int = 1, runs: int = 1,
+          disturbed: bool = False) -> int:
+    """Samples of a run of ``duration`` s; ConfigError for a duration that is not a
+    finite number >= Ts, or a run whose records or integration would exceed the limits
+    (:data:`MAX_RUN_BYTES`, :data:`MAX_RUN_STEPS`)."""
+    if not (isinstance(duration, int | float) and not isinstance(duration, bool)
+            and np.isfinite(duration) and duration >= Ts * (1 - 1e-9)):
         raise ConfigError("duration", duration, f"a duration >= Ts = {Ts} s")
-    return N
+    samples = duration / Ts
+    # per sample: q, dq, u, u_cmd, q_meas, dq_meas, the reference (3), noise (2),
+    # disturbances per substep (if any), and the diagnostics (3m + 3m^2), float64
+    per_sample = 8 * runs * (11 * m + (substeps * m if disturbed else 0) + n_diag(m))
+    if samples * per_sample > MAX_RUN_BYTES:
+        raise ConfigError("duration", duration,
+                          f"a run of at most {MAX_RUN_BYTES / 2**30:g} GiB of records: "
+                          f"{samples:.3g} samples at Ts = {Ts} s would need "
+                          f"{samples * per_sample / 2**30:.3g} GiB")
+    if samples * substeps * runs > MAX_RUN_STEPS:
+        raise ConfigError("sim.substeps" if substeps > 1000 else "duration",
+                          substeps if substeps > 1000 else duration,
+                          f"at most {MAX_RUN_STEPS:.3g} integration steps: {samples:.3g} "
+                          f"samples x {substeps} substeps would be "
+                          f"{samples * substeps * runs:.3g}")
+    return int(round(samples))
 
 
 def _sample_times(t0: float, N: int, Ts: float) -> np.ndarray:
@@ -233,7 +266,7 @@ def simulate(
         t0 = float(continue_from.t[-1]) + opts.Ts
         x_end = np.asarray(continue_from.x_final, float)
         q0, dq0, initial_error, reset = x_end[:m], x_end[m:], None, False
-    N = _grid(duration, opts.Ts)
+    N = run_samples(duration, opts, m)
     t = _sample_times(t0, N, opts.Ts)
     qd, dqd, ddqd = (np.ascontiguousarray(a) for a in reference.evaluate(t))
     q_init, dq_init = _initial_state(reference, t0, q0, dq0, initial_error, m)
@@ -483,7 +516,7 @@ def simulate_batch(
             raise ConfigError(f"{c.name}.nominal", getattr(c, "nominal", None),
                               "a TwoLinkArm nominal model in a batch")
     m = 2
-    N = _grid(duration, opts.Ts)
+    N = run_samples(duration, opts, m, B)
     t = np.arange(N) * opts.Ts
     qd, dqd, ddqd = (np.ascontiguousarray(a) for a in reference.evaluate(t))
     seed_list = list(range(B)) if seeds is None else _broadcast("seeds", seeds, B)
