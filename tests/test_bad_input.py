@@ -281,3 +281,22 @@ def test_runs_beyond_the_limits_are_refused_with_the_estimate(tmp_path, capsys, 
 def test_reproduce_beyond_the_limits_is_refused(tmp_path, capsys):
     _one_line_exit_2(["reproduce", "--duration", "1e12", "--out", str(tmp_path / "o"),
                       "--no-progress"], capsys, "duration")
+
+
+# --- input that used to be accepted silently ---------------------------------------------------
+@pytest.mark.parametrize(("text", "field"), [
+    ("[run]\nduration = 8.0\ninitial_error = [0.1]\n", "run.initial_error"),
+    ("[run]\nduration = 8.0\ninitial_error = [0.1, 0.1, 0.1]\n", "run.initial_error"),
+    ("[change]\ntime = 9.0\npayload = 1.0\n[run]\nduration = 8.0\n", "change.time"),
+    ("[change]\ntime = -1.0\npayload = 1.0\n[run]\nduration = 8.0\n", "change.time"),
+    ('[controller]\nkind = "nsmc"\nnominal_scale = 0.9\n[run]\nduration = 8.0\n',
+     "controller.nominal_scale"),
+    ('[run]\nduration = 8.0\n[sweep]\n"controller.mu" = [0.1, 0.2]\n', "CONFIG"),
+])
+def test_input_once_accepted_silently_is_refused(tmp_path, capsys, text, field):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    assert main(["run", str(cfg), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"nsmc: error: {field} = "), err
+    assert not (tmp_path / "o").exists()

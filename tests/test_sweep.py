@@ -117,3 +117,19 @@ def test_a_sweep_with_failed_points_exits_1(tmp_path, capsys):
                  "synchronous", "--no-progress"])
     assert code == 1
     assert "1 of 2 points failed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("damage", ["", '{"config": {', "\x00\x01"])
+def test_a_damaged_point_file_is_moved_aside_and_run_again(tmp_path, capsys, damage):
+    spec = {"run": {"duration": 8.0}, "sweep": {"controller.mu": [0.1, 0.2]}}
+    first = run_sweep(spec, tmp_path / "s", scheduler="synchronous", progress=False)
+    files = sorted((tmp_path / "s" / "points").glob("*.json"))
+    kept = files[1].read_text()
+    files[0].write_text(damage)
+    again = run_sweep(spec, tmp_path / "s", scheduler="synchronous", progress=False)
+    assert again["n_run_now"] == 1 and again["n_points"] == 2
+    assert files[1].read_text() == kept  # the sound point was not run again
+    assert (files[0].with_suffix(".json.corrupt")).read_text() == damage
+    assert json.loads(files[0].read_text())["success"]
+    assert "moved to" in capsys.readouterr().err
+    assert [r["rms_error"] for r in again["points"]] == [r["rms_error"] for r in first["points"]]

@@ -104,6 +104,8 @@ def _vector(m: int) -> Callable[[Any], np.ndarray]:
         a = _real_array(v)
         if not np.all(np.isfinite(a)):
             raise ValueError("not finite")
+        if a.shape not in ((), (m,)):  # a list of another length is not broadcast
+            raise ValueError(f"{a.size} values for {m} joints")
         return np.broadcast_to(a, (m,)).copy()
 
     return convert
@@ -384,6 +386,11 @@ def scenario_from_dict(cfg: dict[str, Any], base: Path = Path("."),
     seed = _take(run, "seed", 0, _seed, "run", "an integer >= 0")
     e0 = _take(run, "initial_error", None, _vector(m), "run", f"{m} position errors (rad)")
     _no_extra(run, "run", ["duration", "seed", "initial_error"])
+    if change_time is not None and not 0.0 < change_time < duration:
+        raise ConfigError("change.time", change_time,
+                          f"a time inside the run, 0 < time < duration = {duration:g} s")
+    if change_plant is not None and int(change_plant.n_joints) != m:
+        raise ConfigError("change", cfg.get("change"), f"a change keeping the {m} joints")
     label = str(cfg.get("controller", {}).get("kind", controller.kind))
     return Scenario(name=name, plant=plant, controller=controller, reference=reference,
                     options=options, duration=duration, seed=seed, initial_error=e0,

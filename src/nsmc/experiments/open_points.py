@@ -164,6 +164,7 @@ def register(sub: Any) -> None:
     p.add_argument("--variants", default=None,
                    help=f"comma-separated subset of: {', '.join(VARIANTS)}")
     p.add_argument("--seed", type=int, default=0, help="NN1 initialisation seed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
 
@@ -172,10 +173,11 @@ def _main(args: Any) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
-    study = run_study(args.duration, variants, args.seed)
+    study = run_study(args.duration, variants, args.seed, progress=not args.no_progress)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "study.json", json.dumps(study, indent=2, allow_nan=True))
     md = to_markdown(study)
     atomic_write_text(out / "study.md", md)
     print(md)
+    print(f"nsmc study: wrote {out}/study.md and {out}/study.json")
     return 0

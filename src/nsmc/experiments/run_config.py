@@ -79,6 +79,11 @@ def register(sub: Any) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from .config import read_toml
+
+    if "sweep" in read_toml(args.config):
+        raise ConfigError("CONFIG", args.config, "a scenario without a [sweep] table (run it "
+                                                 "with nsmc sweep)")
     sc = load_config(args.config)
     out = Path(args.out) if args.out else Path("results") / sc.name
     if out.exists() and not out.is_dir():

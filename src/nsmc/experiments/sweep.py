@@ -144,6 +144,11 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
     for p in points:
         p["id"] = point_id(p["config"])
         p["file"] = out / "points" / f"{p['id']}.json"
+        if p["file"].exists() and not _readable_point(p["file"]):
+            aside = p["file"].with_suffix(".json.corrupt")
+            p["file"].replace(aside)
+            print(f"nsmc sweep: {p['file']} was not a complete point file; moved to "
+                  f"{aside.name}, running the point again", file=sys.stderr)
         if not p["file"].exists():
             todo.append(p)
     tasks = [dask.delayed(run_point)(p["config"], str(base), str(p["file"]),
@@ -159,7 +164,7 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
             if progress and client is None:
                 from dask.diagnostics import ProgressBar
 
-                with ProgressBar(minimum=1.0, dt=1.0):
+                with ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr):
                     dask.compute(*tasks, **kw)
             else:
                 dask.compute(*tasks, **kw)
@@ -175,6 +180,16 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
     write_json(out / "sweep.json", result, indent=1)
     atomic_write_text(out / "sweep.csv", _csv(rows, list(points[0]["point"])))
     return result
+
+
+def _readable_point(path: Path) -> bool:
+    """True if ``path`` holds a complete point document (an interrupted or damaged
+    write leaves an empty or truncated file)."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and "success" in doc and "config" in doc
 
 
 def _csv(rows: list[dict[str, Any]], keys: list[str]) -> str:
