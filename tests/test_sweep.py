@@ -133,3 +133,70 @@ def test_a_damaged_point_file_is_moved_aside_and_run_again(tmp_path, capsys, dam
     assert json.loads(files[0].read_text())["success"]
     assert "moved to" in capsys.readouterr().err
     assert [r["rms_error"] for r in again["points"]] == [r["rms_error"] for r in first["points"]]
+
+
+def test_a_killed_sweep_leaves_no_worker_and_resumes_exactly(tmp_path):
+    """SIGKILL of `nsmc sweep`: its workers die with it (no point is written after the
+    kill), a second sweep into the same folder is refused while one runs, and the
+    resumed sweep runs exactly the points that were missing."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    mus = ", ".join(f"{0.01 * (i + 1):.2f}" for i in range(16))
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(f'[run]\nduration = 800.0\n[sweep]\n"controller.mu" = [{mus}]\n')
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "nsmc.cli", "sweep", str(cfg), "--out", str(out),
+           "--no-progress", "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    points = out / "points"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(points.glob("*.json"))) < 2:
+        time.sleep(0.2)
+    second = subprocess.run(cmd, capture_output=True, text=True)
+    assert second.returncode == 2 and "no other sweep" in second.stderr
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True,
+                              text=True).stdout.split()
+    assert children, "the sweep runs its points in worker processes"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    time.sleep(3.0)
+    alive = [c for c in children if _alive(int(c))]
+    assert not alive, f"workers outlived the killed sweep: {alive}"
+    done = len(list(points.glob("*.json")))
+    time.sleep(2.0)
+    assert len(list(points.glob("*.json"))) == done  # nothing more written after the kill
+    assert 2 <= done < 16
+    res = run_sweep(expand_toml(cfg), out, scheduler="synchronous", progress=False)
+    assert res["n_points"] == 16 and res["n_run_now"] == 16 - done
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"  # a zombie has exited
+    except FileNotFoundError:
+        return False
+
+
+def expand_toml(path):
+    from nsmc.experiments.config import read_toml
+
+    return read_toml(path)
+
+
+def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys,
+                                                                 monkeypatch):
+    from nsmc.experiments import sweep
+
+    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT", 1.0)
+    cfg = tmp_path / "s.toml"
+    cfg.write_text('[run]\nduration = 8.0\n[sweep]\n"controller.mu" = [0.1, 0.2]\n')
+    code = main(["sweep", str(cfg), "--out", str(tmp_path / "o"), "--scheduler",
+                 "tcp://127.0.0.1:9", "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "reachable Dask scheduler" in err[0]
+    assert not (tmp_path / "o").exists()

@@ -22,14 +22,17 @@ Dask distributed scheduler (``tcp://host:8786``) to spread a sweep over machines
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import hashlib
 import io
 import itertools
 import json
+import os
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -110,20 +113,58 @@ def _check_scheduler(scheduler: Any) -> None:
                           f"one of {SCHEDULERS} or a Dask scheduler address (tcp://host:port)")
 
 
+#: seconds to wait for a distributed scheduler before refusing its address
+SCHEDULER_TIMEOUT = 10.0
+
+
 def _client(scheduler: str, workers: int | None) -> Any:
     _check_scheduler(scheduler)
     if scheduler in SCHEDULERS:
         return None
     from distributed import Client
 
-    return Client(scheduler)
+    try:
+        return Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise ConfigError("--scheduler", scheduler,
+                          f"a reachable Dask scheduler (none answered within "
+                          f"{SCHEDULER_TIMEOUT:g} s: {type(exc).__name__})") from None
+
+
+def _die_with_parent() -> None:
+    """Worker initialiser: the worker gets SIGKILL when the sweep's process dies (Linux
+    prctl PR_SET_PDEATHSIG), so a killed sweep leaves no worker running points."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))
+    except (OSError, AttributeError):  # not Linux: workers end when their pool does
+        pass
+
+
+@contextlib.contextmanager
+def _folder_lock(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out/.sweep.lock`` (ConfigError if another sweep into
+    the same folder holds it); released when the process ends, even by SIGKILL."""
+    import fcntl
+
+    fd = os.open(out / ".sweep.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ConfigError("--out", str(out), "a folder no other sweep is writing to "
+                                                 "(one is running now)") from None
+        yield
+    finally:
+        os.close(fd)
 
 
 def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = ".",
               scheduler: str = "processes", workers: int | None = None,
               progress: bool = True) -> dict[str, Any]:
     """Run (or resume) a sweep; returns the collected results."""
-    import dask
 
     from .config import scenario_from_dict
 
@@ -139,7 +180,20 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
         except ConfigError as exc:
             raise ConfigError(exc.field, exc.value,
                               f"{exc.allowed} (sweep point {p['point']})") from None
-    (out / "points").mkdir(parents=True, exist_ok=True)
+    client = _client(scheduler, workers)  # an unreachable scheduler: refused, nothing made
+    try:
+        (out / "points").mkdir(parents=True, exist_ok=True)
+        with _folder_lock(out):
+            return _run_locked(points, out, base, scheduler, client, workers, progress)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run_locked(points: list[dict[str, Any]], out: Path, base: str | Path, scheduler: str,
+                client: Any, workers: int | None, progress: bool) -> dict[str, Any]:
+    import dask
+
     todo = []
     for p in points:
         p["id"] = point_id(p["config"])
@@ -151,26 +205,23 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
                   f"{aside.name}, running the point again", file=sys.stderr)
         if not p["file"].exists():
             todo.append(p)
+    kw: dict[str, Any] = {}
     tasks = [dask.delayed(run_point)(p["config"], str(base), str(p["file"]),
                                      dask_key_name=f"point-{p['id']}") for p in todo]
-    client = _client(scheduler, workers)
-    try:
-        if tasks:
-            kw: dict[str, Any] = {}
-            if client is None:
-                kw["scheduler"] = scheduler
-                if scheduler == "processes" and workers:
+    if tasks:
+        if client is None:
+            kw["scheduler"] = scheduler
+            if scheduler == "processes":
+                kw["initializer"] = _die_with_parent  # workers die with this process
+                if workers:
                     kw["num_workers"] = workers
-            if progress and client is None:
-                from dask.diagnostics import ProgressBar
+        if progress and client is None:
+            from dask.diagnostics import ProgressBar
 
-                with ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr):
-                    dask.compute(*tasks, **kw)
-            else:
+            with ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr):
                 dask.compute(*tasks, **kw)
-    finally:
-        if client is not None:
-            client.close()
+        else:
+            dask.compute(*tasks, **kw)
     rows = []
     for p in points:
         doc = json.loads(p["file"].read_text())
