@@ -8,27 +8,16 @@ import math
 
 import numpy as np
 import pytest
+from toy_plants import DoubleIntegrator
 
 from nsmc.controllers import SMC, build_controller
 from nsmc.controllers.super_twisting import SuperTwisting, super_twisting_gains
 from nsmc.errors import ConfigError
-from nsmc.plants import PlantBase, TwoLinkArm
+from nsmc.plants import TwoLinkArm
 from nsmc.sim import SimOptions, simulate
 from nsmc.trajectories import Sinusoid, paper_reference, reference_bounds
 
 ARM = TwoLinkArm.paper()
-
-
-class DoubleIntegrator(PlantBase):
-    """J q'' = tau (one joint, no friction, unlimited torque)."""
-
-    def __init__(self, inertia: float = 1.0) -> None:
-        self.inertia = float(inertia)
-        self.n_joints = 1
-        self.tau_max = np.array([1e9])
-
-    def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        return tau / self.inertia
 
 
 # --- the Moreno-Osorio reaching-time bound ------------------------------------------------
