@@ -43,12 +43,6 @@ class StateLayout:
         return {n: (self.offsets[i], shp)
                 for i, (n, shp) in enumerate(self.blocks[:self.n_learned])}
 
-    def offset(self, name: str) -> int:
-        for i, (n, _) in enumerate(self.blocks):
-            if n == name:
-                return self.offsets[i]
-        raise KeyError(name)
-
     def views(self, s: np.ndarray) -> dict[str, np.ndarray]:
         """Views of the learned blocks of ``s``, by name, in their shapes."""
         return {n: s[o:o + int(np.prod(shp))].reshape(shp)

@@ -48,9 +48,6 @@ class ControllerSpec:
     fast_step_checks : bool
         The fast entry itself raises ValueError when an input's length is not m (so
         ``Controller.step`` skips its own, slower, check on that path).
-    reference : callable or None
-        ``reference(controller, seed) -> step`` building an independent numpy
-        implementation (:mod:`nsmc.reference`), called ``step(q, dq, qd, dqd, ddqd)``.
     ref : KernelRef
         The kernel as a compiled loop takes it.
     """
@@ -59,7 +56,6 @@ class ControllerSpec:
     cls: type[Any]
     kernel: Any
     fast_step: Any = None
-    reference: Callable[..., Any] | None = None
     fast_step_checks: bool = False
     ref: KernelRef = field(init=False, repr=False)
 
@@ -91,7 +87,6 @@ _PRESETS: dict[str, Preset] = {}
 
 def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
                         fast_step_checks: bool = False,
-                        reference: Callable[..., Any] | None = None,
                         preset: bool = True) -> Callable[[type[Any]], type[Any]]:
     """Class decorator registering a controller and its compiled step.
 
@@ -105,8 +100,6 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
         Reduced entry for Python calls (see :class:`ControllerSpec`).
     fast_step_checks : bool
         The reduced entry checks its inputs' lengths itself (see :class:`ControllerSpec`).
-    reference : callable, optional
-        Builder of an independent numpy implementation.
     preset : bool
         Also register ``kind`` as a preset built by ``cls.build_for`` (default).
     """
@@ -119,8 +112,7 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
                 raise ValueError(f"controller kind {kind!r} is already registered by "
                                  f"{other.cls.__name__}")
         cls.kind = kind
-        _BY_CLASS[cls] = ControllerSpec(kind, cls, kernel, fast_step, reference,
-                                        fast_step_checks)
+        _BY_CLASS[cls] = ControllerSpec(kind, cls, kernel, fast_step, fast_step_checks)
         if preset and kind not in _PRESETS:
             register_preset(kind, cls, cls.build_for, description=_first_line(cls))
         return cls

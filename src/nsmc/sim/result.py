@@ -233,8 +233,8 @@ class BatchResult:
 
     def __getitem__(self, key: int | str) -> Any:
         if isinstance(key, str):
-            if key == "diag":  # the flat diagnostics, as the loop writes them
-                raise KeyError("use .diagnostics (named blocks)")
+            if key not in self.__dataclass_fields__:
+                raise KeyError(key)
             return getattr(self, key)
         b = range(len(self))[key]
         if not self.record:
