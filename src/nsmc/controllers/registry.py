@@ -22,6 +22,7 @@ read this registry; nothing else lists controllers.
 from __future__ import annotations
 
 import inspect
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -114,7 +115,7 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
         cls.kind = kind
         _BY_CLASS[cls] = ControllerSpec(kind, cls, kernel, fast_step, fast_step_checks)
         if preset and kind not in _PRESETS:
-            register_preset(kind, cls, cls.build_for, description=_first_line(cls))
+            register_preset(kind, cls, cls.build_for, description=summary(cls))
         return cls
 
     return decorate
@@ -132,8 +133,12 @@ def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
     _PRESETS[name] = Preset(name, cls, build, description, needs_model)
 
 
-def _first_line(cls: type[Any]) -> str:
-    return (inspect.getdoc(cls) or cls.__name__).splitlines()[0]
+def summary(obj: Any) -> str:
+    """The first sentence of ``obj``'s docstring (its first paragraph up to a full stop
+    that ends a sentence, "et al." not counted), without the stop."""
+    doc = inspect.getdoc(obj) or str(getattr(obj, "__name__", ""))
+    para = " ".join(doc.split("\n\n")[0].split())
+    return re.split(r"(?<!\bal)\.\s", para)[0].rstrip(".")
 
 
 def spec_of(cls: type[Any]) -> ControllerSpec | None:
