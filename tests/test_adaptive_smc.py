@@ -115,7 +115,8 @@ def test_sizing_rule_uses_torque_limits_and_reference():
     plant.tau_max = np.array([np.inf])
     with pytest.raises(ConfigError) as info:
         AdaptiveSMC.build_for(plant, 0.001)
-    assert info.value.field == "plant.tau_max" and "K_init, K_bar and mu" in str(info.value)
+    assert info.value.field == "plant.tau_max"
+    assert "controller.K_init, controller.K_bar, controller.mu" in str(info.value)
     AdaptiveSMC.build_for(plant, 0.001, K_init=[1.0], K_bar=[10.0], mu=[0.1]).reset(0)
 
 

@@ -160,7 +160,7 @@ def test_sizing_rule_refuses_unlimited_torque():
     plant.tau_max = np.array([np.inf])
     with pytest.raises(ConfigError) as info:
         SuperTwisting.build_for(plant, 0.001)
-    assert info.value.field == "plant.tau_max" and "k1 and k2" in str(info.value)
+    assert info.value.field == "plant.tau_max" and "controller.k1, controller.k2" in str(info.value)
     c = SuperTwisting.build_for(plant, 0.001, k1=[1.0], k2=[2.0])
     assert c.v_limit is None
     c.reset(0)

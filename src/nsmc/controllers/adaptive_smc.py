@@ -33,18 +33,17 @@ from ..errors import ConfigError
 from .base import Capabilities, Controller, as_matrix, check_nominal, joint_count, nominal_model
 from .layout import StateLayout
 from .registry import register_controller, register_preset
-from .super_twisting import (
+from .sizing import (
     check_surface,
     default_surface,
-    equivalent_control_into,
     finite_limits,
     optional_limit,
     positive,
     reference_scales,
-    sign0,
-    surface_into,
     torque_limits,
 )
+from .sliding import equivalent_control_into, surface_into
+from .switching import sign0
 
 SWITCH_SIGN = 0
 SWITCH_SAT = 1
@@ -231,7 +230,7 @@ def _sized(cls: type[AdaptiveSMC], plant: Any, Ts: float, reference: Any, nomina
     kw: dict[str, Any] = {"n_joints": m, "Ts": Ts, "G": default_surface(m)}
     v, omega = reference_scales(reference, m)
     if not all(k in hyper for k in ("K_init", "K_bar", "mu")):
-        tau = torque_limits(plant, "adaptive_smc", "K_init, K_bar and mu")
+        tau = torque_limits(plant, "adaptive_smc", ("K_init", "K_bar", "mu"))
         kw.update(adaptive_smc_gains(tau, v, omega))
     else:
         kw["eps"] = EPS_FRACTION * v

@@ -32,6 +32,7 @@ from ..errors import ConfigError
 from .base import Capabilities, Controller, as_matrix, joint_count
 from .layout import StateLayout
 from .registry import register_controller
+from .sizing import torque_limits
 
 INPUTS = ("desired", "desired_and_measured")
 #: K_D = K_D_FRACTION diag(tau_max): the slope at S = 0 of NSMC's K h(S), K = 0.8 U_max
@@ -126,16 +127,6 @@ def fel_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
             s[o_wy + k * ny + j] += d * s[o_y + j]
 
 
-def _limits(plant: Any) -> np.ndarray:
-    m = int(plant.n_joints)
-    tau_max = np.asarray(getattr(plant, "tau_max", np.inf), dtype=float)
-    if tau_max.shape not in ((), (m,)) or not np.all(np.isfinite(tau_max) & (tau_max > 0)):
-        raise ConfigError("plant.tau_max", np.broadcast_to(tau_max, (m,)).tolist(),
-                          "finite torque limits (N m) for fel's sizing rule: give the "
-                          "plant tau_max, or give controller.K_D and controller.U_max")
-    return np.broadcast_to(tau_max, (m,)).copy()
-
-
 @register_controller("fel", kernel=fel_step)
 class FEL(Controller):
     """Feedback-error learning: tau = tau_nn(q_d, q_d', q_d'' [, q, q']) + K_D (e' + Lambda e).
@@ -199,7 +190,7 @@ class FEL(Controller):
         m = int(plant.n_joints)
         kw: dict[str, Any] = {"n_joints": m, "Ts": Ts, "hidden": 8 * m}
         if "K_D" not in hyper or "U_max" not in hyper:
-            tau_max = _limits(plant)
+            tau_max = torque_limits(plant, "fel", ("K_D", "U_max"))
             kw["K_D"] = K_D_FRACTION * tau_max
             kw["U_max"] = tau_max
         if reference is not None:

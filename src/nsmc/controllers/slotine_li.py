@@ -38,6 +38,7 @@ from ..errors import ConfigError, real_array
 from .base import Capabilities, Controller, as_matrix, joint_count
 from .layout import StateLayout
 from .registry import register_controller
+from .sizing import torque_limits
 
 #: theta of the analytic two-link arm, in the compiled regressor's column order
 TWO_LINK_THETA = ("p1", "p2", "p3", "fv1", "fv2", "fc1", "fc2")
@@ -249,18 +250,6 @@ def _model_regressor_py(model: Any, m: int, nt: int) -> Any:
     return reg
 
 
-def _finite_limits(plant: Any, kind: str) -> np.ndarray:
-    """The plant's torque limits, refused unless finite and positive."""
-    tau_max = np.asarray(getattr(plant, "tau_max", np.inf), dtype=float)
-    m = int(plant.n_joints)
-    if tau_max.shape not in ((), (m,)) or not np.all(np.isfinite(tau_max) & (tau_max > 0)):
-        raise ConfigError("plant.tau_max", np.broadcast_to(tau_max, (m,)).tolist(),
-                          f"finite torque limits (N m) for {kind}'s sizing rule: give "
-                          f"the plant tau_max, or give controller.K_D (and the other "
-                          f"gains) explicitly")
-    return np.broadcast_to(tau_max, (m,)).copy()
-
-
 # --------------------------------------------------------------------------------------
 @register_controller("slotine_li", kernel=slotine_li_step)
 class SlotineLi(Controller):
@@ -333,7 +322,7 @@ class SlotineLi(Controller):
         m = int(plant.n_joints)
         kw: dict[str, Any] = {"n_joints": m, "Ts": Ts, **hyper}
         if "K_D" not in kw:
-            kw["K_D"] = K_D_FRACTION * _finite_limits(plant, "slotine_li")
+            kw["K_D"] = K_D_FRACTION * torque_limits(plant, "slotine_li", ("K_D",))
         names = getattr(plant, "regressor_parameter_names", None)
         analytic = m == 2 and names is not None and tuple(names()) == TWO_LINK_THETA
         if not analytic and "model" not in kw:

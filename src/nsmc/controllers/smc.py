@@ -17,6 +17,7 @@ from ..errors import ConfigError
 from .base import Capabilities, Controller, as_matrix, check_nominal, joint_count, nominal_model
 from .paper_values import PAPER_G_INIT, PAPER_K_INIT
 from .registry import register_controller
+from .sliding import equivalent_control_into, surface_into
 from .switching import SWITCHINGS, switch
 
 
@@ -33,21 +34,8 @@ def smc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
     phi = p[2]
     g0 = 3
     k0 = 3 + m * n
-    # S and the acceleration along the surface
-    for j in range(m):
-        S = 0.0
-        Gpe = 0.0
-        for i in range(m):
-            S += p[g0 + j * n + i] * (qd[i] - q[i]) + p[g0 + j * n + m + i] * (dqd[i] - dq[i])
-            Gpe += p[g0 + j * n + i] * (dqd[i] - dq[i])
-        diag[j] = S
-        # temporarily keep v_j = q_d'' + G_v^-1 G_p e' in the U_c slot
-        diag[2 * m + j] = ddqd[j] + Gpe / p[g0 + j * n + m + j]
-    for i in range(m):
-        u = h_hat[i]
-        for j in range(m):
-            u += M_hat[i, j] * diag[2 * m + j]
-        diag[m + i] = u
+    equivalent_control_into(p, g0, m, dq, dqd, ddqd, M_hat, h_hat, diag)
+    surface_into(p, g0, m, q, dq, qd, dqd, diag)
     for j in range(m):
         uc = 0.0
         for i in range(m):
@@ -55,9 +43,8 @@ def smc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
         tau[j] = diag[m + j] + uc
     for j in range(m):
         diag[2 * m + j] = tau[j] - diag[m + j]
-    off = 3 * m
-    for i in range(m * n + m * m):
-        diag[off + i] = p[g0 + i]
+    for i in range(m * m):
+        diag[3 * m + m * n + i] = p[k0 + i]
 
 
 @register_controller("smc", kernel=smc_step)

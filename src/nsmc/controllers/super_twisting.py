@@ -26,15 +26,21 @@ import numpy as np
 
 from ..compiled import kernel
 from ..errors import ConfigError
-from ..trajectories import reference_bounds
 from .base import Capabilities, Controller, as_matrix, check_nominal, joint_count, nominal_model
 from .layout import StateLayout
 from .registry import register_controller, register_preset
+from .sizing import (
+    check_surface,
+    default_surface,
+    finite_limits,
+    optional_limit,
+    positive,
+    reference_scales,
+    torque_limits,
+)
+from .sliding import equivalent_control_into, surface_into
+from .switching import sign0
 
-#: the surface of the NSMC default for every joint: S_i = 20 e_i + e_i'
-SURFACE_SLOPE = 20.0
-#: reference time scale used when a sizing rule is given no reference: omega = pi rad/s
-DEFAULT_OMEGA = math.pi
 #: time constant of the sizing rule's k1 (s): k1 = tau_max sqrt(Ts / K1_TIME)
 K1_TIME = 0.1
 #: sizing rule: the torque to compensate sweeps this fraction of tau_max at the
@@ -43,42 +49,6 @@ L_FRACTION = 0.1
 
 # p = [m, Ts, has_model, G (m x 2m), k1 (m), k2 (m), v_limit (m)];  s = [v (m)]
 P_HEADER = 3
-
-
-@kernel
-def sign0(x):
-    """sign(x) with sign(0) = 0."""
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
-
-
-@kernel
-def surface_into(p, g0, m, q, dq, qd, dqd, diag):
-    """S = G E into diag[0:m] and G into the diagnostics' G slot; G at p[g0:]."""
-    n = 2 * m
-    for j in range(m):
-        S = 0.0
-        for i in range(m):
-            S += p[g0 + j * n + i] * (qd[i] - q[i]) + p[g0 + j * n + m + i] * (dqd[i] - dq[i])
-        diag[j] = S
-    for i in range(m * n):
-        diag[3 * m + i] = p[g0 + i]
-
-
-@kernel
-def equivalent_control_into(p, g0, m, dq, dqd, ddqd, M_hat, h_hat, diag):
-    """U_eq = M_hat (q_d'' + G_v^-1 G_p e') + h_hat into diag[m:2m] (G at p[g0:], G_v
-    diagonal); the U_c slot diag[2m:3m] is used as scratch."""
-    n = 2 * m
-    for j in range(m):
-        Gpe = 0.0
-        for i in range(m):
-            Gpe += p[g0 + j * n + i] * (dqd[i] - dq[i])
-        diag[2 * m + j] = ddqd[j] + Gpe / p[g0 + j * n + m + j]
-    for i in range(m):
-        u = h_hat[i]
-        for j in range(m):
-            u += M_hat[i, j] * diag[2 * m + j]
-        diag[m + i] = u
 
 
 @kernel
@@ -128,79 +98,6 @@ def super_twisting_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
     super_twisting_corrective(p, s, m, tau, diag)
     for j in range(m):
         tau[j] = diag[m + j] + diag[2 * m + j]
-
-
-def default_surface(m: int) -> np.ndarray:
-    """G = [20 I, I]: S_i = 20 e_i + e_i' (the NSMC default surface)."""
-    eye = np.eye(m)
-    return np.hstack([SURFACE_SLOPE * eye, eye])
-
-
-def check_surface(name: str, G: Any, m: int) -> np.ndarray:
-    """G as an (m, 2m) array whose velocity block is diagonal with positive entries
-    (None: :func:`default_surface`)."""
-    if G is None:
-        return default_surface(m)
-    a = as_matrix(f"{name}.G", G, (m, 2 * m))
-    Gv = a[:, m:]
-    if not np.array_equal(Gv, np.diag(np.diag(Gv))) or np.any(np.diag(Gv) <= 0):
-        raise ConfigError(f"{name}.G", a.tolist(),
-                          "velocity block G[:, m:] diagonal with positive entries")
-    return a
-
-
-def positive(name: str, value: Any, m: int, allow_zero: bool = False) -> np.ndarray:
-    """An (m,) array of finite numbers > 0 (>= 0 with ``allow_zero``); a scalar is
-    broadcast."""
-    a = as_matrix(name, value, (m,))
-    if np.any(a < 0) or (not allow_zero and np.any(a == 0)):
-        raise ConfigError(name, value, f"numbers {'>=' if allow_zero else '>'} 0")
-    return a
-
-
-def optional_limit(name: str, value: Any, m: int) -> np.ndarray:
-    """None (no limit: inf) or an (m,) array of numbers > 0."""
-    if value is None:
-        return np.full(m, np.inf)
-    return positive(name, value, m)
-
-
-def torque_limits(plant: Any, kind: str, gains: str) -> np.ndarray:
-    """The plant's finite, positive torque limits (m,), or ConfigError saying which
-    gains to give instead."""
-    a = finite_limits(plant)
-    if a is None:
-        tau = getattr(plant, "tau_max", None)
-        raise ConfigError("plant.tau_max", tau if tau is None else np.asarray(tau).tolist(),
-                          f"finite torque limits > 0 for the {kind} sizing rule, or give "
-                          f"its gains {gains} in [controller]")
-    return a
-
-
-def finite_limits(plant: Any) -> np.ndarray | None:
-    """The plant's torque limits if all are finite and > 0, else None."""
-    try:
-        a = np.broadcast_to(np.asarray(getattr(plant, "tau_max", None), dtype=float),
-                            (int(plant.n_joints),)).copy()
-    except (TypeError, ValueError):
-        return None
-    return a if bool(np.all(np.isfinite(a)) and np.all(a > 0)) else None
-
-
-def reference_scales(reference: Any, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """(v, omega) per joint: the reference's peak velocity (rad/s) and its time scale
-    omega = max|q_d''| / max|q_d'| (rad/s); without a reference (or a joint at rest)
-    v = 1 rad/s and omega = DEFAULT_OMEGA."""
-    v = np.ones(m)
-    w = np.full(m, DEFAULT_OMEGA)
-    if reference is not None:
-        b = reference_bounds(reference)
-        dq = np.broadcast_to(np.asarray(b.dq, float), (m,))
-        ddq = np.broadcast_to(np.asarray(b.ddq, float), (m,))
-        moving = (dq > 1e-9) & (ddq > 1e-9)
-        v = np.where(moving, dq, v)
-        w = np.where(moving, ddq / np.where(moving, dq, 1.0), w)
-    return v, w
 
 
 def super_twisting_gains(tau_max: Any, Ts: float, omega: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -289,7 +186,7 @@ def _sized(cls: type[SuperTwisting], plant: Any, Ts: float, reference: Any, nomi
     m = int(plant.n_joints)
     kw: dict[str, Any] = {"n_joints": m, "Ts": Ts, "G": default_surface(m)}
     if not ("k1" in hyper and "k2" in hyper):
-        tau = torque_limits(plant, "super_twisting", "k1 and k2")
+        tau = torque_limits(plant, "super_twisting", ("k1", "k2"))
         _, omega = reference_scales(reference, m)
         kw["k1"], kw["k2"] = super_twisting_gains(tau, float(hyper.get("Ts", Ts)), omega)
         kw["v_limit"] = tau

@@ -29,3 +29,9 @@ def switch(kind, S, phi):
         v = S / phi
         return 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)
     return shifted_sigmoid(S)
+
+
+@kernel
+def sign0(x):
+    """sign(x) with sign(0) = 0."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
