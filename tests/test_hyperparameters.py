@@ -141,3 +141,21 @@ def test_without_the_loop_memories_a_restart_differs():
     restart = simulate(ARM, c, REF, 0.6, options=OPTIONS, q0=x[:2], dq0=x[2:],
                        t0=float(first.t[-1]) + 0.002, reset=False)
     assert not np.array_equal(restart.u, whole.u[300:])
+
+
+def test_the_live_params_check_catches_a_snapshot():
+    """The conformance check that get_params is live fails for the first release's
+    behaviour (a dict taken at construction)."""
+    from nsmc.controllers.checks import check_params_live
+
+    class Snapshot(PD):
+        def __init__(self, *, n_joints=2, Kp=(2500.0, 250.0), Kd=(125.0, 12.5)):
+            super().__init__(n_joints=n_joints, Kp=Kp, Kd=Kd)
+            self._taken = super().get_params()
+
+        def get_params(self):
+            return dict(self._taken)
+
+    with pytest.raises(AssertionError, match="live value"):
+        check_params_live(Snapshot())
+    check_params_live(PD())

@@ -88,7 +88,13 @@ def check_params_live(c: Controller) -> None:
     controller whose steps equal the original's."""
     params = c.get_params()
     for key, value in params.items():
-        assert getattr(c, key) is value, f"get_params()[{key!r}] is not the attribute {key}"
+        # a hyperparameter set after construction is what get_params reports (not a
+        # snapshot taken at construction); a fresh object, then the value back
+        marker = object()
+        c.set_params(**{key: marker})
+        live = c.get_params()[key] is marker
+        c.set_params(**{key: value})
+        assert live, f"get_params()[{key!r}] is not the live value"
     twin = c.clone()
     assert twin is not c and repr(twin.get_params()) == repr(params), "clone differs"
     m = int(c.n_joints)

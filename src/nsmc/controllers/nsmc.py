@@ -314,7 +314,8 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
 def nsmc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
     """The uniform-signature entry of the compiled loops (t, q_d'' and the model unused):
     the body of nsmc_fast_step rather than a call of it, as each call level passes every
-    array argument's full descriptor (~0.04 us per sample in the closed loop)."""
+    array argument's full descriptor (measured: 13.5 -> 12.4 ms for a 20 s closed loop,
+    ~0.1 us per sample)."""
     m = int(p[NP_M])
     if m == 2:
         nsmc_core(p, s, q, dq, qd, dqd, tau, diag, 2)
