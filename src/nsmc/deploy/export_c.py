@@ -1,0 +1,449 @@
+"""Export a controller to plain C99, and load the export back through ctypes.
+
+:func:`export_c` writes ``nsmc_controller.h`` and ``nsmc_controller.c``: no allocation,
+no global that is not const, only ``<math.h>``; the hyperparameters (the controller's
+compiled vector ``params_``) and the initial learned state (from the seed, or from a
+state file saved by :meth:`nsmc.controllers.Controller.save_state` for a warm start)
+are ``static const double`` arrays. The interface::
+
+    #define NSMC_N_JOINTS   /* m */
+    #define NSMC_STATE_SIZE /* doubles of learned state + scratch */
+    void nsmc_reset(double *state);   /* initial learned state, as exported */
+    void nsmc_step(double *state, double t, const double *q, const double *dq,
+                   const double *qd, const double *dqd, const double *ddqd, double *tau);
+
+``state`` is the controller's own state vector (``Controller.state_``, learned blocks
+then scratch) followed by the diagnostics of the last step (``NSMC_DIAG_OFFSET``,
+``NSMC_DIAG_SIZE``: S, U_eq, U_c, G, K as in :mod:`nsmc.controllers.base`). The step
+is a faithful port of the compiled kernel (:mod:`nsmc.deploy.c_ports`): the same
+floating-point operations in the same order, so it can agree bit for bit.
+
+A model-based controller exports when its nominal model has a closed form, the
+analytic two-link arm (its M(q) and h(q, q') are ported too); any other nominal model,
+a controller stepped in Python or a kind without a port is a ConfigError.
+
+:func:`load_compiled` compiles an export with ``cc -std=c99 -O2 -Wall -Wextra -Werror
+-shared -fPIC ... -lm`` and wraps it as a :class:`CompiledController`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..controllers import Controller
+from ..controllers.base import n_diag
+from ..controllers.registry import spec_of
+from ..errors import ConfigError
+from ..io import atomic_path, atomic_write_text, to_jsonable
+from ..plants.two_link import FRICTION_MODELS, N_ARM_PARAMS, TwoLinkArm
+from .c_ports import C_PORTS
+
+TEMPLATES = Path(__file__).parent / "c"
+HEADER_NAME = "nsmc_controller.h"
+SOURCE_NAME = "nsmc_controller.c"
+#: the flags the export is written for (and tested with)
+CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC")
+COMPILE_TIMEOUT_S = 300
+
+
+class CompilerNotFound(ConfigError):
+    """No C compiler by that name on PATH."""
+
+
+# --------------------------------------------------------------------------------------
+# what is exported
+# --------------------------------------------------------------------------------------
+def exportable_kinds() -> tuple[str, ...]:
+    """Controller kinds with a C port."""
+    return tuple(C_PORTS)
+
+
+def _prepared(controller: Any, seed: int | None, state: Any) -> Controller:
+    """A reset copy of ``controller`` (the given one is not touched), with the learned
+    state of ``state`` (a Controller.save_state file or a mapping of blocks) if given."""
+    if not isinstance(controller, Controller):
+        raise ConfigError("controller", type(controller).__name__,
+                          "an nsmc Controller with a C port")
+    spec = spec_of(type(controller))
+    if spec is None or type(controller).step is not Controller.step:
+        raise ConfigError("controller", type(controller).__name__,
+                          "a controller with a compiled step (this one steps in Python, "
+                          "e.g. through a structure model): export to C needs a "
+                          "closed-form model")
+    if spec.kind not in C_PORTS:
+        raise ConfigError("controller.kind", spec.kind,
+                          f"a kind with a C export: {', '.join(exportable_kinds())}")
+    c = controller.clone().reset(seed)
+    if state is not None:
+        _load_state(c, state)
+    return c
+
+
+def _load_state(c: Controller, state: Any) -> None:
+    where = "state"
+    try:
+        if isinstance(state, Mapping):
+            c.set_state(dict(state))
+            return
+        path = Path(state)
+        where = str(path)
+        if not path.is_file():
+            raise ConfigError("state", where, "an existing learned state file (.npz, "
+                                              "Controller.save_state)")
+        c.load_state(path)
+    except ConfigError:
+        raise
+    except (ValueError, KeyError, OSError) as exc:  # another controller, shape, not npz
+        raise ConfigError("state", where, f"a learned state of this controller "
+                                          f"({type(c).__name__}): {exc}") from None
+
+
+def _arm_vector(c: Controller) -> np.ndarray:
+    """The nominal model's flat parameter vector, if it is the closed form the C port
+    implements (ConfigError otherwise)."""
+    nominal = getattr(c, "nominal", None)
+    if not isinstance(nominal, TwoLinkArm):
+        raise ConfigError(f"{c.name}.nominal", type(nominal).__name__,
+                          "a closed-form nominal model (the analytic two-link arm, plant "
+                          "kind two_link): export to C needs one")
+    pr = nominal.params
+    known = np.array([pr.p1, pr.p2, pr.p3, *pr.viscous, *pr.coulomb,
+                      FRICTION_MODELS.index(pr.friction_model), pr.stiction_velocity,
+                      pr.smooth_velocity, *pr.tau_max], dtype=float)
+    p = np.asarray(nominal.p, dtype=float)
+    n = known.size
+    if N_ARM_PARAMS < n or p.size < n or not np.array_equal(p[:n], known) \
+            or np.any(p[n:] != 0.0):
+        raise ConfigError(f"{c.name}.nominal", repr(nominal),
+                          "a two-link arm whose terms the C port implements (inertia, "
+                          "viscous and Coulomb friction; no further terms)")
+    return p
+
+
+# --------------------------------------------------------------------------------------
+# the C text
+# --------------------------------------------------------------------------------------
+def _literal(x: float) -> str:
+    """A C double literal equal to ``x`` (repr round-trips; C99 parses it exactly)."""
+    if math.isinf(x):
+        return "INFINITY" if x > 0 else "-INFINITY"
+    return repr(float(x))
+
+
+def _array(name: str, values: np.ndarray, per_line: int = 4) -> str:
+    vals = np.asarray(values, dtype=float).ravel()
+    if np.any(np.isnan(vals)):
+        raise ConfigError(name, "NaN", "finite numbers (or +-inf for no bound)")
+    rows = [", ".join(_literal(v) for v in vals[i:i + per_line])
+            for i in range(0, vals.size, per_line)]
+    body = ",\n    ".join(rows)
+    return f"static const double {name}[{vals.size}] = {{\n    {body}\n}};\n"
+
+
+def _comment(text: str) -> str:
+    return text.replace("*/", "* /")
+
+
+def render(controller: Any, *, seed: int | None = 0, state: Any = None
+           ) -> tuple[str, str, dict[str, Any]]:
+    """The header and source of the C export, and a description of the exported state
+    (``kind``, ``n_joints``, ``state_size``, ``diag_offset``, ``learned`` blocks as
+    name -> (offset, shape)). Parameters as :func:`export_c`."""
+    c = _prepared(controller, seed, state)
+    assert c.params_ is not None and c.state_ is not None
+    spec = spec_of(type(c))
+    assert spec is not None
+    port = C_PORTS[spec.kind]
+    p = np.asarray(c.params_, dtype=float)
+    s0 = np.asarray(c.state_, dtype=float)
+    consts = port.constants(c, p, s0)
+    m = int(c.n_joints)
+    model = bool(c.needs_model)
+    arm = _arm_vector(c) if model else None
+    diag_offset = s0.size
+    state_size = s0.size + n_diag(m)
+    learned = {k: (o, list(shp)) for k, (o, shp) in c.state_layout().learned().items()}
+    info = {"kind": spec.kind, "controller": type(c).__name__, "n_joints": m,
+            "state_size": state_size, "diag_offset": diag_offset, "diag_size": n_diag(m),
+            "learned": learned, "seed": seed, "warm_start": state is not None,
+            "Ts": getattr(c, "Ts", None)}
+
+    blocks = "\n".join(f" *   {k:<10s} offset {o:5d}, shape {tuple(shp)}"
+                       for k, (o, shp) in learned.items()) or " *   (none)"
+    params = _comment(json.dumps(to_jsonable(c.get_params())))
+    ts = getattr(c, "Ts", None)
+    origin = "from the state file given" if state is not None else f"from seed {seed}"
+    rate = (f" * Call nsmc_step once per sample, every Ts = {ts!r} s (the sample time "
+            f"its\n * hyperparameters were built for).\n" if ts is not None else "")
+    header = f"""/* {HEADER_NAME}: the {spec.kind} controller ({type(c).__name__}) of nsmc {__version__},
+ * exported to C99. Generated file: export again instead of editing it.
+ *
+ * nsmc_reset(state) writes the initial learned state ({origin});
+ * nsmc_step(...) writes the torques tau (N m) for one sample from the time t (s), the
+ * measured q (rad), dq (rad/s) and the reference qd (rad), dqd (rad/s), ddqd (rad/s^2),
+ * each NSMC_N_JOINTS doubles, and advances the learned state.
+{rate} *
+ * state: NSMC_STATE_SIZE doubles owned by the caller; learned blocks, scratch, then the
+ * last step's diagnostics (S, U_eq, U_c, G, K) at NSMC_DIAG_OFFSET. Learned blocks:
+{blocks}
+ *
+ * Hyperparameters: {params}
+ */
+#ifndef NSMC_CONTROLLER_H
+#define NSMC_CONTROLLER_H
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+#define NSMC_N_JOINTS {m}
+#define NSMC_STATE_SIZE {state_size}
+#define NSMC_DIAG_OFFSET {diag_offset}
+#define NSMC_DIAG_SIZE {n_diag(m)}
+
+void nsmc_reset(double *state);
+void nsmc_step(double *state, double t, const double *q, const double *dq,
+               const double *qd, const double *dqd, const double *ddqd, double *tau);
+
+#ifdef __cplusplus
+}}
+#endif
+
+#endif /* NSMC_CONTROLLER_H */
+"""
+    defines = "".join(f"#define {k} {v}\n" for k, v in consts.items())
+    parts = [
+        f"/* {SOURCE_NAME}: the {spec.kind} controller of nsmc {__version__} (see "
+        f"{HEADER_NAME}).\n * Generated file: export again instead of editing it. */\n",
+        "#include <math.h>\n\n",
+        f'#include "{HEADER_NAME}"\n\n',
+        f"#define NSMC_S0_SIZE {s0.size}\n", defines, "\n",
+        "/* the compiled hyperparameters (Controller.params_) */\n", _array("NSMC_P", p), "\n",
+        "/* the initial learned state and scratch (Controller.state_) */\n",
+        _array("NSMC_S0", s0), "\n",
+    ]
+    if arm is not None:
+        parts += ["/* the nominal model's parameters */\n", _array("NSMC_ARM_P", arm), "\n"]
+    parts.append((TEMPLATES / "common.c.in").read_text(encoding="utf-8"))
+    if arm is not None:
+        parts += ["\n", (TEMPLATES / "arm.c.in").read_text(encoding="utf-8")]
+    parts += ["\n", (TEMPLATES / port.template).read_text(encoding="utf-8")]
+    if arm is not None:
+        model_terms = ("    double M_hat[NSMC_N_JOINTS * NSMC_N_JOINTS];\n"
+                       "    double h_hat[NSMC_N_JOINTS];\n"
+                       "    nsmc_arm_mass_matrix(NSMC_ARM_P, q, M_hat);\n"
+                       "    nsmc_arm_bias(NSMC_ARM_P, q, dq, h_hat);\n")
+        model_args = "M_hat, h_hat"
+    else:
+        model_terms = ""
+        model_args = "(const double *)0, (const double *)0"
+    parts.append(f"""
+void nsmc_reset(double *state)
+{{
+    for (int i = 0; i < NSMC_S0_SIZE; i++) {{
+        state[i] = NSMC_S0[i];
+    }}
+    for (int i = NSMC_S0_SIZE; i < NSMC_STATE_SIZE; i++) {{
+        state[i] = 0.0;
+    }}
+}}
+
+void nsmc_step(double *state, double t, const double *q, const double *dq,
+               const double *qd, const double *dqd, const double *ddqd, double *tau)
+{{
+{model_terms}    controller_step(NSMC_P, state, t, q, dq, qd, dqd, ddqd, {model_args}, tau,
+                    state + NSMC_DIAG_OFFSET);
+}}
+""")
+    return header, "".join(parts), info
+
+
+def export_c(controller: Any, out_dir: str | os.PathLike, *, seed: int | None = 0,
+             state: Any = None) -> tuple[Path, Path]:
+    """Write ``out_dir/nsmc_controller.h`` and ``out_dir/nsmc_controller.c`` (atomically).
+
+    Parameters
+    ----------
+    controller : Controller
+        A registered controller with a C port (:func:`exportable_kinds`); a copy is
+        reset, the given one is not changed.
+    out_dir : path-like
+        Folder for the two files (created if missing).
+    seed : int or None
+        Seed of the initial learned state (e.g. NSMC's NN1 weights).
+    state : path-like or mapping, optional
+        A learned state saved by ``Controller.save_state`` (or its blocks by name): the
+        exported initial state, for a warm start.
+
+    Returns
+    -------
+    (h_path, c_path)
+
+    Raises
+    ------
+    ConfigError
+        A controller without a C port, a nominal model without a closed form, a
+        hyperparameter value the port does not implement, or a state file that is not
+        this controller's.
+    """
+    header, source, _ = render(controller, seed=seed, state=state)
+    out = Path(out_dir)
+    return (atomic_write_text(out / HEADER_NAME, header),
+            atomic_write_text(out / SOURCE_NAME, source))
+
+
+# --------------------------------------------------------------------------------------
+# compiled and loaded
+# --------------------------------------------------------------------------------------
+def find_compiler(cc: str = "cc") -> str:
+    """The path of the C compiler ``cc`` (CompilerNotFound if it is not on PATH)."""
+    path = shutil.which(cc)
+    if path is None:
+        raise CompilerNotFound("cc", cc, "a C compiler on PATH (e.g. gcc or clang) to "
+                                         "compile the C export")
+    return path
+
+
+def compile_shared(c_path: str | os.PathLike, work_dir: str | os.PathLike, *,
+                   cc: str = "cc") -> Path:
+    """Compile an export into a shared library in ``work_dir`` (named by a digest of the
+    sources, the compiler and the flags, so a changed export is never confused with a
+    loaded one); returns its path."""
+    exe = find_compiler(cc)
+    c_path = Path(c_path)
+    h_path = c_path.with_name(HEADER_NAME)
+    digest = hashlib.sha256()
+    for part in (c_path.read_bytes(), h_path.read_bytes(), exe.encode(),
+                 " ".join(CFLAGS).encode()):
+        digest.update(part)
+    lib = Path(work_dir) / f"nsmc_controller_{digest.hexdigest()[:16]}.so"
+    if lib.is_file():
+        return lib
+    with atomic_path(lib, suffix=".so") as tmp:
+        run = subprocess.run([exe, *CFLAGS, "-o", str(tmp), str(c_path), "-lm"],
+                             capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S,
+                             check=False)
+        if run.returncode != 0:
+            raise RuntimeError(f"{cc} failed on {c_path} (exit {run.returncode}):\n"
+                               f"{run.stderr.strip()}")
+    return lib
+
+
+_DOUBLE_P = ctypes.c_void_p
+
+
+class CompiledController:
+    """A compiled C export, stepped through ctypes.
+
+    Attributes
+    ----------
+    n_joints : int
+        m.
+    state : ndarray, shape (NSMC_STATE_SIZE,)
+        The C state vector (the memory the C step works on, not a copy): the
+        controller's ``state_`` layout, then the diagnostics.
+    info : dict
+        What was exported (:func:`render`).
+    """
+
+    def __init__(self, library: str | os.PathLike, info: dict[str, Any]) -> None:
+        self.library = Path(library)
+        self.info = info
+        self.n_joints = int(info["n_joints"])
+        self._shape = (self.n_joints,)
+        lib = ctypes.CDLL(str(self.library))
+        self._lib = lib  # keeps the library loaded
+        self._c_step = lib.nsmc_step
+        self._c_step.argtypes = [_DOUBLE_P, ctypes.c_double] + [_DOUBLE_P] * 6
+        self._c_step.restype = None
+        self._c_reset = lib.nsmc_reset
+        self._c_reset.argtypes = [_DOUBLE_P]
+        self._c_reset.restype = None
+        self.state = np.zeros(int(info["state_size"]))
+        self._sp = self.state.ctypes.data
+        self.reset()
+
+    def reset(self) -> None:
+        """The exported initial learned state (``nsmc_reset``)."""
+        self._c_reset(self._sp)
+
+    def _ptr(self, name: str, a: Any, writeable: bool = False) -> int:
+        if not (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == self._shape
+                and a.flags.c_contiguous and (a.flags.writeable or not writeable)):
+            got = (f"shape {a.shape}, dtype {a.dtype}" if isinstance(a, np.ndarray)
+                   else type(a).__name__)
+            raise ValueError(f"CompiledController.step: {name} must be a contiguous "
+                             f"{'writeable ' if writeable else ''}float64 array of "
+                             f"{self.n_joints} numbers, got {got}")
+        return int(a.ctypes.data)
+
+    def step(self, t: float, q: np.ndarray, dq: np.ndarray, qd: np.ndarray,
+             dqd: np.ndarray, ddqd: np.ndarray, tau_out: np.ndarray) -> np.ndarray:
+        """Torques (N m) into ``tau_out`` for one sample, as ``Controller.step``; every
+        array a contiguous float64 array of m numbers (ValueError naming one that is
+        not). Returns ``tau_out``."""
+        self._c_step(self._sp, float(t), self._ptr("q", q), self._ptr("dq", dq),
+                     self._ptr("qd", qd), self._ptr("dqd", dqd), self._ptr("ddqd", ddqd),
+                     self._ptr("tau_out", tau_out, writeable=True))
+        return tau_out
+
+    def bind(self, q: np.ndarray, dq: np.ndarray, qd: np.ndarray, dqd: np.ndarray,
+             ddqd: np.ndarray, tau_out: np.ndarray) -> Callable[[float], None]:
+        """A step on these buffers, checked once: ``f(t)`` reads the current contents
+        of the input arrays and writes ``tau_out`` (for a fixed-rate loop that fills
+        preallocated buffers; the arrays are kept alive by ``f``)."""
+        ptrs = (self._ptr("q", q), self._ptr("dq", dq), self._ptr("qd", qd),
+                self._ptr("dqd", dqd), self._ptr("ddqd", ddqd),
+                self._ptr("tau_out", tau_out, writeable=True))
+        keep = (q, dq, qd, dqd, ddqd, tau_out, self)
+        c_step, sp = self._c_step, self._sp
+        pq, pdq, pqd, pdqd, pddqd, ptau = ptrs
+
+        def step(t: float) -> None:
+            c_step(sp, t, pq, pdq, pqd, pdqd, pddqd, ptau)
+
+        step.buffers = keep  # type: ignore[attr-defined]
+        return step
+
+    def learned(self) -> dict[str, np.ndarray]:
+        """Views of the learned blocks of :attr:`state`, by name."""
+        out = {}
+        for k, (o, shp) in self.info["learned"].items():
+            size = int(np.prod(shp))
+            out[k] = self.state[o:o + size].reshape(shp)
+        return out
+
+    @property
+    def diagnostics_buffer(self) -> np.ndarray:
+        """The last step's diagnostics (a view: S, U_eq, U_c, G, K)."""
+        o = int(self.info["diag_offset"])
+        return self.state[o:o + int(self.info["diag_size"])]
+
+
+def load_compiled(controller: Any, work_dir: str | os.PathLike, *, seed: int | None = 0,
+                  state: Any = None, cc: str = "cc") -> CompiledController:
+    """Export ``controller`` into ``work_dir``, compile it with ``cc`` (flags
+    :data:`CFLAGS`, ``-lm``) and load it.
+
+    Writes only into ``work_dir`` (the two C files and the shared library). Raises
+    CompilerNotFound (a ConfigError naming ``cc``) when there is no such compiler, and
+    the ConfigErrors of :func:`export_c`.
+    """
+    find_compiler(cc)
+    header, source, info = render(controller, seed=seed, state=state)
+    work = Path(work_dir)
+    atomic_write_text(work / HEADER_NAME, header)
+    c_path = atomic_write_text(work / SOURCE_NAME, source)
+    return CompiledController(compile_shared(c_path, work, cc=cc), info)
