@@ -17,13 +17,28 @@ measured), so
   controller needs no edit of the loop;
 * an edited kernel source gives a new type name, hence a new cache key: a cached loop
   can never run a stale kernel (numba's own cache checks only the loop's file).
+
+Where compiled code is cached: where numba puts it (``NUMBA_CACHE_DIR`` if set and
+writable, else ``__pycache__`` beside the sources if writable, else the user's cache
+folder, ``~/.cache/numba`` on Linux). If none of these can be written (a read-only
+install and an unwritable home), the kernels are cached in a private folder of this
+user in the temporary directory (``nsmc-numba-cache-<uid>``, mode 0700, refused if
+another user owns it or can write it, as numba's cache files are pickles); failing
+that, in a folder of the process removed at its exit, after one warning
+(:class:`CacheWarning`: every process compiles again). Importing nsmc never fails
+for want of a cache folder (``nsmc/__init__.py`` imports this module first, so the
+fallback is in place before any kernel is defined).
 """
 
 from __future__ import annotations
 
 import hashlib
 import inspect
+import os
+import stat
 import sys
+import tempfile
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -32,7 +47,8 @@ from numba import njit, types
 from numba.core.registry import CPUDispatcher
 from numba.extending import NativeValue, models, register_model, typeof_impl, unbox
 
-__all__ = ["KernelRef", "kernel", "source_digest", "source_files"]
+__all__ = ["CacheWarning", "KernelRef", "cache_folder", "is_cached", "kernel",
+           "source_digest", "source_files"]
 
 
 def kernel(fn: Callable[..., Any] | None = None, *, inline: bool = False,
@@ -52,9 +68,150 @@ def kernel(fn: Callable[..., Any] | None = None, *, inline: bool = False,
         opts["inline"] = "always"
 
     def wrap(f: Callable[..., Any]) -> Any:
-        return njit(**opts)(f)
+        return _cached_njit(f, opts)
 
     return wrap if fn is None else wrap(fn)
+
+
+# --------------------------------------------------------------------------------------
+# The on-disk cache: numba's locations, else a private temporary folder, else none
+# --------------------------------------------------------------------------------------
+class CacheWarning(UserWarning):
+    """Compiled kernels cannot be cached on disk: every process compiles them again."""
+
+
+_NO_LOCATOR = "no locator available"
+_fallback: dict[str, Any] = {}  # "folder": the private folder (or None), decided once
+
+
+def _cached_njit(f: Callable[..., Any], opts: dict[str, Any]) -> Any:
+    try:
+        return njit(**opts)(f)
+    except RuntimeError as exc:  # no writable cache folder at all (see the module doc)
+        if _NO_LOCATOR not in str(exc):
+            raise
+    _warn_uncached()
+    return njit(**{**opts, "cache": False})(f)
+
+
+def _private_cache_folder() -> Path | None:
+    """``<tmp>/nsmc-numba-cache-<uid>``, made with mode 0700, if it is this user's alone
+    (cache files are pickles: loading ones another user can write would run their
+    code); else a folder of this process only, removed at exit (one warning: nothing
+    persists); None if not even that can be made. Decided once."""
+    if "folder" in _fallback:
+        return _fallback["folder"]
+    folder: Path | None = None
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    try:
+        owner = str(uid) if uid is not None else os.environ.get("USERNAME", "user")
+        path = Path(tempfile.gettempdir()) / f"nsmc-numba-cache-{owner}"
+        path.mkdir(mode=0o700, exist_ok=True)
+        st = path.lstat()
+        private = stat.S_ISDIR(st.st_mode) and (uid is None or (
+            st.st_uid == uid and not st.st_mode & 0o077))
+        if private:
+            tempfile.TemporaryFile(dir=path).close()
+            folder = path
+    except OSError:
+        folder = None
+    if folder is None:
+        try:
+            folder = Path(tempfile.mkdtemp(prefix="nsmc-numba-cache-"))
+        except OSError:
+            folder = None
+        else:
+            import atexit
+            import shutil
+
+            atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        _warn_uncached()
+    _fallback["folder"] = folder
+    return folder
+
+
+def _install_private_folder_locator() -> None:
+    """Give numba a last cache location to try, after its own: the private folder. It
+    is asked only for files none of numba's locations can take (so every kernel of the
+    package, those compiled with ``numba.njit`` directly included, and nothing else
+    changes place); numba's internals being other than known here, nothing is
+    installed."""
+    try:
+        from numba.core import caching as numba_caching
+
+        caching: Any = numba_caching  # names public in recent numba, underscored before
+        base = getattr(caching, "UserProvidedCacheLocator", None) or \
+            caching._UserProvidedCacheLocator
+        impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
+        locators = impl._locator_classes
+    except (ImportError, AttributeError):
+        return
+    if any(getattr(c, "nsmc_private_folder", False) for c in locators):
+        return
+
+    class PrivateFolderLocator(base):  # type: ignore[misc, valid-type]
+        nsmc_private_folder = True
+
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._cache_path = os.path.join(str(_fallback["folder"]),
+                                            self.get_suitable_cache_subpath(py_file))
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            if _private_cache_folder() is None:
+                return None
+            # the source-file locator's own check (makes the folder, tries a write),
+            # without the user-provided locator's NUMBA_CACHE_DIR condition
+            return super(base, cls).from_function(py_func, py_file)
+
+    locators.append(PrivateFolderLocator)
+
+
+_install_private_folder_locator()
+
+
+def _warn_uncached() -> None:
+    if _fallback.get("warned"):
+        return
+    _fallback["warned"] = True
+    # warn_explicit with no source line to show: the warning is one line
+    warnings.warn_explicit(
+        "no private writable folder for numba's cache (tried NUMBA_CACHE_DIR, the "
+        "package's __pycache__, the user cache folder and "
+        f"{Path(tempfile.gettempdir()) / 'nsmc-numba-cache-<uid>'}): kernels are compiled "
+        "again in every process; set NUMBA_CACHE_DIR to a writable folder",
+        CacheWarning, "nsmc", 0)
+
+
+def cache_folder(fn: Any) -> Path | None:
+    """The folder holding ``fn``'s compiled code on disk (a :func:`kernel`), or None if
+    it is not cached on disk."""
+    path = getattr(getattr(fn, "_cache", None), "cache_path", None)
+    return Path(path) if path else None
+
+
+def is_cached(fn: Any, marker: str = "") -> bool | None:
+    """Whether numba's on-disk cache holds ``fn`` compiled from its current source (and,
+    with ``marker``, a specialisation whose argument types name ``marker``, e.g. a
+    :class:`KernelRef`'s key). Reads the index file only (cheap). None if ``fn`` is not
+    cached on disk or numba's cache layout is not the one known here."""
+    cache: Any = getattr(fn, "_cache", None)
+    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+    if index is None:
+        return None
+    try:
+        data = Path(index).read_bytes()
+        stamp = cache._impl.locator.get_source_stamp()
+    except FileNotFoundError:
+        return False
+    except (OSError, AttributeError):
+        return None
+    # the index pickles numba's version, the source's stamp (its SHA-256 in recent
+    # numba; a stamp of another form is not looked for) and the signatures compiled
+    fresh = stamp in data if isinstance(stamp, bytes) else True
+    return fresh and (not marker or marker.encode() in data)
 
 
 # --------------------------------------------------------------------------------------
