@@ -323,7 +323,13 @@ def test_params_dict_round_trip():
         ({"p2": 0.0}, "arm.p2"),
         ({"p3": float("nan")}, "arm.p3"),
         ({"l1": 0.0}, "arm.l1"),
-        ({"p3": 1.0}, "arm.p1..p3"),  # p2 (p1 - p2) <= p3^2: M not positive definite
+        ({"p3": 1.0}, "arm.p1..p4"),  # p2 (p1 - p2) <= p3^2: M not positive definite
+        ({"p4": 0.8}, "arm.p1..p4"),  # p2 (p1 - p2) <= p3^2 + p4^2
+        ({"p4": float("nan")}, "arm.p4"),
+        ({"gravity": (0.0, -9.81, 0.0)}, "arm.gravity"),
+        ({"gravity": (float("inf"), 0.0)}, "arm.gravity"),
+        ({"mass_moment1": (float("nan"), 0.0)}, "arm.mass_moment1"),
+        ({"mass_moment2": (1.0,)}, "arm.mass_moment2"),
         ({"viscous": (-1.0, 0.0)}, "arm.viscous"),
         ({"coulomb": (1.0,)}, "arm.coulomb"),
         ({"coulomb": (float("inf"), 1.0)}, "arm.coulomb"),

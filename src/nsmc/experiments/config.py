@@ -3,9 +3,10 @@
 A config names a plant, a controller, a reference and the loop's options::
 
     [plant]                  # kind: a registered plant kind (PLANT_KINDS): two_link |
-                             #   pinocchio | mujoco | ur5 | panda | panda_mujoco | ...
+                             #   arm | pinocchio | mujoco | ur5 | panda | panda_mujoco | ...
     kind = "two_link"
     payload = 0.0            # two_link: any TwoLinkArmParams field, plus payload (kg)
+                             # arm: name = "pelican" (nsmc.plants.arms), payload (kg)
 
     [controller]             # kind: any registered preset (nsmc.controllers.presets()):
     kind = "nsmc"            #   nsmc | nsmc_recommended | smc_model_free | pd | smc | ...
@@ -189,6 +190,28 @@ def _two_link(cfg: dict[str, Any], base: Path) -> Any:
     except (TypeError, ValueError) as exc:
         raise ConfigError("plant", cfg, f"TwoLinkArmParams fields ({exc})") from None
     return TwoLinkArm(params.with_payload(payload) if payload else params)
+
+
+@register_plant_kind("arm")
+def _arm(cfg: dict[str, Any], base: Path) -> Any:
+    """A standard arm of nsmc.plants.arms: name = "pelican" (any registered arm), payload (kg)."""
+    from ..plants.arms import arm, arms
+
+    name = cfg.pop("name", None)
+    if name is None:
+        raise ConfigError("plant.name", None, f"one of ({', '.join(arms())})")
+    try:
+        preset = arm(name)
+    except ConfigError as exc:
+        raise ConfigError("plant.name", name, exc.allowed) from None
+    payload = _number(cfg, "payload", 0.0, "plant", "a mass >= 0 (kg)", lambda v: v >= 0)
+    _no_extra(cfg, "plant", ["name", "payload"])
+    plant = preset.make_plant()
+    if not payload:
+        return plant
+    if not isinstance(plant, VariantPlant):
+        raise ConfigError("plant.payload", payload, f"0: arm {name!r} takes no payload")
+    return plant.changed(payload=payload)
 
 
 def _ready_robot(name: str) -> PlantBuilder:

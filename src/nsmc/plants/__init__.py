@@ -5,6 +5,9 @@
 capabilities a plant may declare (:mod:`nsmc.plants.base`), checked by
 :func:`check_plant` for every plant that claims them.
 
+The standard arms (the paper's, Slotine & Li's, the Pelican, Lewis et al.'s, UR5,
+Panda) are named presets in :mod:`nsmc.plants.arms` (:func:`arms`, :func:`arm`).
+
 :class:`PinocchioPlant`, :class:`MujocoPlant` and the ready robots of
 :mod:`nsmc.plants.robots` are imported on first use, so ``import nsmc.plants`` works
 without the optional Pinocchio and MuJoCo dependencies.
@@ -13,6 +16,7 @@ without the optional Pinocchio and MuJoCo dependencies.
 from importlib import import_module
 from typing import Any
 
+from .arms import ArmPreset, arm, arms, check_feasible, feasibility, register_arm
 from .base import (
     DynamicsModel,
     InPlaceDynamics,
@@ -39,7 +43,8 @@ _LAZY = {
 
 __all__ = ["Plant", "PlantBase", "NamedJoints", "DynamicsModel", "InPlaceDynamics",
            "VariantPlant", "check_plant", "plant_checks", "rk4_step", "Link", "TwoLinkArm",
-           "TwoLinkArmParams", *_LAZY]
+           "TwoLinkArmParams", "ArmPreset", "arm", "arms", "check_feasible", "feasibility",
+           "register_arm", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:

@@ -1,12 +1,24 @@
-"""The paper's plant: a horizontal two-link direct-drive SCARA arm, in closed form.
+"""The paper's plant: a two-link direct-drive arm, in closed form.
 
-    M(q) q'' + C(q, q') q' + f(q') = tau                                   (43)
+    M(q) q'' + C(q, q') q' + f(q') + g(q) = tau                            (43)
 
-    M11 = p1 + 2 p3 cos q2,  M12 = p2 + p3 cos q2,  M22 = p2
-    C   = p3 sin q2 [[-q2', -(q1' + q2')], [q1', 0]]     (Christoffel form)
+    M11 = p1 + 2 p3 cos q2 + 2 p4 sin q2,  M12 = p2 + p3 cos q2 + p4 sin q2,  M22 = p2
+    C   = h(q2) [[-q2', -(q1' + q2')], [q1', 0]],  h = p3 sin q2 - p4 cos q2
+                                                         (Christoffel form)
     f   = F_v q' + F_c sgn(q')                           (viscous + Coulomb)
+    g   = [g1c cos q1 + g1s sin q1 + g2(q), g2(q)],
+    g2  = g2c cos(q1 + q2) + g2s sin(q1 + q2)           (gravity in the arm's plane)
 
-No gravity (the arm moves in the horizontal plane). The compiled kernels below work on
+The paper's arm is horizontal (g = 0) with link 2's centre of mass on the link's axis
+(p4 = 0); both terms default to zero and the kernels skip them then, so such an arm's
+arithmetic is exactly that of (43) without them. p4 is the coupling of a centre of mass
+off link 2's axis (Slotine & Li's a4). Gravity is given physically
+(:class:`TwoLinkArmParams` ``gravity``, ``mass_moment1``, ``mass_moment2``): for a
+gravity vector (g_x, g_y) in the base frame (x along link 1 at q1 = 0) and a link's
+first mass moment (m_x, m_y) in its own frame, that link's term is
+A cos(angle) + B sin(angle) with A = g_x m_y - g_y m_x, B = g_x m_x + g_y m_y
+(g1c, g1s from link 1, g2c, g2s from link 2), the derivative of the potential energy
+A sin(angle) - B cos(angle). The compiled kernels below work on
 a flat float64 parameter vector (layout ``_P_*``; the torque limits, which the
 simulator reads, are public as :data:`TAU_MAX_OFFSET` and :func:`arm_tau_max`) so that
 the closed-loop simulator and model-based controllers can call them from numba code;
@@ -49,7 +61,10 @@ _P_FRICTION_MODE = 7  # 0 karnopp, 1 smooth
 _P_V_STICTION = 8
 _P_V_SMOOTH = 9
 _P_TAU_MAX = 10  # two entries
-N_ARM_PARAMS = 12
+_P_P4 = 12  # link 2's centre of mass off its axis; 0 skips its terms
+_P_GRAVITY = 13  # 1.0 when any gravity coefficient is nonzero, else 0 (terms skipped)
+_P_G1C, _P_G1S, _P_G2C, _P_G2S = 14, 15, 16, 17  # gravity coefficients, N m
+N_ARM_PARAMS = 18
 
 #: Offset of the two torque limits U_max (N m) in the flat parameter vector p
 #: (:meth:`TwoLinkArmParams.to_array`): ``p[TAU_MAX_OFFSET:TAU_MAX_OFFSET + 2]``.
@@ -67,20 +82,60 @@ def arm_tau_max(p):
     return p[_P_TAU_MAX:_P_TAU_MAX + 2]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _inertia(p, q1):
+    """(M11, M12, M22) at elbow angle q1 (the p4 terms only where p4 != 0)."""
+    c2 = math.cos(q1)
+    m11 = p[_P_P1] + 2.0 * p[_P_P3] * c2
+    m12 = p[_P_P2] + p[_P_P3] * c2
+    if p[_P_P4] != 0.0:
+        s2 = math.sin(q1)
+        m11 += 2.0 * p[_P_P4] * s2
+        m12 += p[_P_P4] * s2
+    return m11, m12, p[_P_P2]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _coriolis_h(p, q1):
+    """h(q2) = p3 sin q2 - p4 cos q2 = -dM12/dq2 (the p4 term only where p4 != 0)."""
+    s = p[_P_P3] * math.sin(q1)
+    if p[_P_P4] != 0.0:
+        s -= p[_P_P4] * math.cos(q1)
+    return s
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _gravity(p, q0, q1):
+    """(g1, g2), N m, at (q0, q1); call only where p[_P_GRAVITY] != 0."""
+    a12 = q0 + q1
+    g2 = p[_P_G2C] * math.cos(a12) + p[_P_G2S] * math.sin(a12)
+    return p[_P_G1C] * math.cos(q0) + p[_P_G1S] * math.sin(q0) + g2, g2
+
+
 @njit(cache=True, error_model="numpy")
 def arm_mass_matrix(p, q, M):
     """Fill M (2x2) with the inertia matrix at q."""
-    c2 = math.cos(q[1])
-    M[0, 0] = p[_P_P1] + 2.0 * p[_P_P3] * c2
-    M[0, 1] = p[_P_P2] + p[_P_P3] * c2
-    M[1, 0] = M[0, 1]
-    M[1, 1] = p[_P_P2]
+    m11, m12, m22 = _inertia(p, q[1])
+    M[0, 0] = m11
+    M[0, 1] = m12
+    M[1, 0] = m12
+    M[1, 1] = m22
+
+
+@njit(cache=True, error_model="numpy")
+def arm_gravity(p, q, g):
+    """Fill g (2,) with the gravity torque g(q) (N m); zeros for a horizontal arm."""
+    if p[_P_GRAVITY] != 0.0:
+        g[0], g[1] = _gravity(p, q[0], q[1])
+    else:
+        g[0] = 0.0
+        g[1] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
 def arm_coriolis_matrix(p, q, dq, C):
     """Fill C (2x2) with the Coriolis/centripetal matrix (Christoffel form)."""
-    s = p[_P_P3] * math.sin(q[1])
+    s = _coriolis_h(p, q[1])
     C[0, 0] = -s * dq[1]
     C[0, 1] = -s * (dq[0] + dq[1])
     C[1, 0] = s * dq[0]
@@ -100,6 +155,18 @@ def _coulomb_kinetic(p, i, v):
 
 
 @njit(cache=True, error_model="numpy")
+def _coulomb_unit(p, v):
+    """The Coulomb term per unit level: tanh(v / v_smooth) or sgn(v) (0 at rest)."""
+    if p[_P_FRICTION_MODE] == 1.0:
+        return math.tanh(v / p[_P_V_SMOOTH])
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
 def arm_friction(p, dq, f):
     """Fill f (2,) with the kinetic friction torque F_v q' + F_c sgn(q') (N m).
 
@@ -112,21 +179,29 @@ def arm_friction(p, dq, f):
 
 @njit(cache=True, error_model="numpy")
 def arm_bias(p, q, dq, h):
-    """Fill h (2,) with C(q, q') q' + f(q') (N m)."""
-    s = p[_P_P3] * math.sin(q[1])
+    """Fill h (2,) with C(q, q') q' + f(q') + g(q) (N m)."""
+    s = _coriolis_h(p, q[1])
     h[0] = -s * dq[1] * dq[0] - s * (dq[0] + dq[1]) * dq[1]
     h[1] = s * dq[0] * dq[0]
     for i in range(2):
         h[i] += p[_P_FV + i] * dq[i] + _coulomb_kinetic(p, i, dq[i])
+    if p[_P_GRAVITY] != 0.0:
+        g0, g1 = _gravity(p, q[0], q[1])
+        h[0] += g0
+        h[1] += g1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _forward_dynamics(p, q0, q1, dq0, dq1, tau0, tau1):
-    """(q1'', q2'') = M^-1 (tau - C q' - f) from scalars; Karnopp stiction in the band."""
-    s = p[_P_P3] * math.sin(q1)
-    c2 = math.cos(q1)
+    """(q1'', q2'') = M^-1 (tau - C q' - g - f) from scalars; Karnopp stiction in the
+    band (it holds against the net torque, gravity included)."""
+    s = _coriolis_h(p, q1)
     r0 = tau0 - (-s * dq1 * dq0 - s * (dq0 + dq1) * dq1)
     r1 = tau1 - (s * dq0 * dq0)
+    if p[_P_GRAVITY] != 0.0:
+        g0, g1 = _gravity(p, q0, q1)
+        r0 -= g0
+        r1 -= g1
     karnopp = p[_P_FRICTION_MODE] == 0.0
     # joint 1 friction
     fv = p[_P_FV] * dq0
@@ -144,26 +219,21 @@ def _forward_dynamics(p, q0, q1, dq0, dq1, tau0, tau1):
     else:
         fcoul = _coulomb_kinetic(p, 1, dq1)
     r1 -= fv + fcoul
-    m11 = p[_P_P1] + 2.0 * p[_P_P3] * c2
-    m12 = p[_P_P2] + p[_P_P3] * c2
-    m22 = p[_P_P2]
+    m11, m12, m22 = _inertia(p, q1)
     det = m11 * m22 - m12 * m12
     return (m22 * r0 - m12 * r1) / det, (-m12 * r0 + m11 * r1) / det
 
 
 @njit(cache=True, error_model="numpy")
 def arm_forward_dynamics(p, q, dq, tau, ddq):
-    """Fill ddq (2,) with M^-1 (tau - C q' - f); Karnopp stiction inside the band."""
+    """Fill ddq (2,) with M^-1 (tau - C q' - f - g); Karnopp stiction inside the band."""
     ddq[0], ddq[1] = _forward_dynamics(p, q[0], q[1], dq[0], dq[1], tau[0], tau[1])
 
 
 @njit(cache=True, error_model="numpy")
 def arm_inverse_dynamics(p, q, dq, ddq, tau):
-    """Fill tau (2,) with M q'' + C q' + f (kinetic friction)."""
-    c2 = math.cos(q[1])
-    m11 = p[_P_P1] + 2.0 * p[_P_P3] * c2
-    m12 = p[_P_P2] + p[_P_P3] * c2
-    m22 = p[_P_P2]
+    """Fill tau (2,) with M q'' + C q' + f + g (kinetic friction)."""
+    m11, m12, m22 = _inertia(p, q[1])
     arm_bias(p, q, dq, tau)
     tau[0] += m11 * ddq[0] + m12 * ddq[1]
     tau[1] += m12 * ddq[0] + m22 * ddq[1]
@@ -201,9 +271,42 @@ def arm_rk4_step(p, x, tau, h):
     x[3] = x3 + (h / 6.0) * (a11 + 2.0 * a21 + 2.0 * a31 + a41)
 
 
+@njit(cache=True, error_model="numpy")
+def arm_regressor(p, q, dq, v, a, Y):
+    """Fill Y (2, 12) with the regressor of every term: columns p1, p2, p3, fv1, fv2,
+    fc1, fc2, p4, g1c, g1s, g2c, g2s, so that Y theta = M q_r'' + C(q, q') q_r' + f(q')
+    + g(q) with q_r' = v, q_r'' = a (kinetic friction, as in :func:`arm_friction`)."""
+    c2 = math.cos(q[1])
+    s2 = math.sin(q[1])
+    for i in range(2):
+        for j in range(12):
+            Y[i, j] = 0.0
+    Y[0, 0] = a[0]
+    Y[0, 1] = a[1]
+    Y[1, 1] = a[0] + a[1]
+    # p3 and p4: inertia terms and the Christoffel Coriolis terms C(q, q') q_r',
+    # C = h [[-q2', -(q1' + q2')], [q1', 0]] with h = p3 sin q2 - p4 cos q2
+    cor0 = dq[1] * v[0] + (dq[0] + dq[1]) * v[1]
+    cor1 = dq[0] * v[0]
+    Y[0, 2] = c2 * (2.0 * a[0] + a[1]) - s2 * cor0
+    Y[1, 2] = c2 * a[0] + s2 * cor1
+    Y[0, 7] = s2 * (2.0 * a[0] + a[1]) + c2 * cor0
+    Y[1, 7] = s2 * a[0] - c2 * cor1
+    for i in range(2):
+        Y[i, 3 + i] = dq[i]
+        Y[i, 5 + i] = _coulomb_unit(p, dq[i])
+    a12 = q[0] + q[1]
+    Y[0, 8] = math.cos(q[0])
+    Y[0, 9] = math.sin(q[0])
+    Y[0, 10] = math.cos(a12)
+    Y[0, 11] = math.sin(a12)
+    Y[1, 10] = Y[0, 10]
+    Y[1, 11] = Y[0, 11]
+
+
 @dataclass(frozen=True)
 class Link:
-    """Physical description of one link (planar, rotating about a vertical axis).
+    """Physical description of one link of a planar arm.
 
     Parameters
     ----------
@@ -214,14 +317,18 @@ class Link:
     com : float
         Distance from the link's joint to its centre of mass, m.
     inertia : float
-        Moment of inertia about the centre of mass (vertical axis), kg m^2, plus any
-        rotor inertia reflected to the joint.
+        Moment of inertia about the centre of mass (axis normal to the arm's plane),
+        kg m^2, plus any rotor inertia reflected to the joint.
+    com_angle : float
+        Angle of the centre of mass from the link's axis (joint to next joint),
+        rad, counterclockwise; 0 when it lies on the axis.
     """
 
     mass: float
     length: float
     com: float
     inertia: float
+    com_angle: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -246,6 +353,24 @@ class TwoLinkArmParams:
         Half-width of the Karnopp stiction band, rad/s.
     smooth_velocity : float
         Velocity scale of the smooth (tanh) Coulomb form, rad/s.
+    payload : float
+        Point mass already at the tip of link 2, kg (bookkeeping of
+        :meth:`with_payload`; its inertia is in p1..p3 and the mass moments).
+    p4 : float
+        Inertia coupling of a centre of mass off link 2's axis, kg m^2
+        (-m2 l1 lc2 sin delta2; Slotine & Li's a4); 0 for the paper's arm.
+    gravity : tuple of float
+        Gravitational acceleration (g_x, g_y) in the arm's plane, m/s^2, in the base
+        frame whose x axis is link 1 at q1 = 0: (0, -9.81) for joint angles from the
+        horizontal, (9.81, 0) for angles from the downward vertical; (0, 0) for a
+        horizontal arm.
+    mass_moment1 : tuple of float
+        First mass moment about joint 1 of link 1 and of what its far end carries
+        (link 2's mass, a payload), in link 1's frame, kg m:
+        (m1 lc1 cos delta1 + m2 l1, m1 lc1 sin delta1).
+    mass_moment2 : tuple of float
+        First mass moment of link 2 (and a payload) about joint 2, in link 2's frame,
+        kg m: (m2 lc2 cos delta2, m2 lc2 sin delta2).
     """
 
     p1: float = 3.473
@@ -260,22 +385,33 @@ class TwoLinkArmParams:
     stiction_velocity: float = 1e-3
     smooth_velocity: float = 1e-2
     payload: float = field(default=0.0)
+    p4: float = 0.0
+    gravity: tuple[float, float] = (0.0, 0.0)
+    mass_moment1: tuple[float, float] = (0.0, 0.0)
+    mass_moment2: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name in ("p1", "p2", "p3", "l1", "l2", "stiction_velocity", "smooth_velocity"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"arm.{name}", v, "a finite number > 0")
-        # det M = p2 (p1 - p2) - p3^2 cos^2 q2 > 0 for all q2  <=>  p2 (p1 - p2) > p3^2
-        if self.p2 * (self.p1 - self.p2) <= self.p3**2:
+        if not np.isfinite(self.p4):
+            raise ConfigError("arm.p4", self.p4, "a finite number (kg m^2)")
+        # det M = p2 (p1 - p2) - (p3 cos q2 + p4 sin q2)^2 > 0 for all q2
+        #   <=>  p2 (p1 - p2) > p3^2 + p4^2
+        if self.p2 * (self.p1 - self.p2) <= self.p3**2 + self.p4**2:
             raise ConfigError(
-                "arm.p1..p3", (self.p1, self.p2, self.p3),
-                "p2 (p1 - p2) > p3^2 so that M(q) is positive definite for all q",
+                "arm.p1..p4", (self.p1, self.p2, self.p3, self.p4),
+                "p2 (p1 - p2) > p3^2 + p4^2 so that M(q) is positive definite for all q",
             )
         for name in ("viscous", "coulomb", "tau_max"):
             v = getattr(self, name)
             if len(v) != 2 or not all(np.isfinite(x) and x >= 0 for x in v):
                 raise ConfigError(f"arm.{name}", v, "two finite numbers >= 0")
+        for name in ("gravity", "mass_moment1", "mass_moment2"):
+            v = getattr(self, name)
+            if len(v) != 2 or not all(np.isfinite(x) for x in v):
+                raise ConfigError(f"arm.{name}", v, "two finite numbers")
         if not all(x > 0 for x in self.tau_max):
             raise ConfigError("arm.tau_max", self.tau_max, "two numbers > 0 (N m)")
         if self.friction_model not in FRICTION_MODELS:
@@ -296,37 +432,66 @@ class TwoLinkArmParams:
     def from_physical(
         cls, link1: Link, link2: Link, payload: float = 0.0, **kwargs: object
     ) -> TwoLinkArmParams:
-        """Build p1..p3 from link masses, lengths, centres of mass and inertias.
+        """Build p1..p4 and the mass moments from link masses, lengths, centres of mass
+        and inertias.
 
         p1 = I1 + m1 lc1^2 + I2 + m2 (l1^2 + lc2^2),  p2 = I2 + m2 lc2^2,
-        p3 = m2 l1 lc2; a tip payload (point mass, kg) adds m_p (l1^2 + l2^2),
-        m_p l2^2 and m_p l1 l2.
+        p3 = m2 l1 lc2 cos delta2,  p4 = -m2 l1 lc2 sin delta2 (delta = ``com_angle``);
+        mass moments as in the class docstring. A tip payload (point mass, kg) adds
+        m_p (l1^2 + l2^2), m_p l2^2 and m_p l1 l2 to p1..p3 (:meth:`with_payload`).
+        ``kwargs`` give the other fields (``gravity=(0, -9.81)`` for a vertical arm).
         """
         m1, l1, c1, i1 = link1.mass, link1.length, link1.com, link1.inertia
         m2, l2, c2, i2 = link2.mass, link2.length, link2.com, link2.inertia
+        d1, d2 = link1.com_angle, link2.com_angle
         base = cls(
             p1=i1 + m1 * c1**2 + i2 + m2 * (l1**2 + c2**2),
             p2=i2 + m2 * c2**2,
-            p3=m2 * l1 * c2,
+            p3=m2 * l1 * c2 * math.cos(d2),
             l1=l1,
             l2=l2,
+            p4=-m2 * l1 * c2 * math.sin(d2) + 0.0,  # + 0.0: no negative zero
+            mass_moment1=(m1 * c1 * math.cos(d1) + m2 * l1, m1 * c1 * math.sin(d1)),
+            mass_moment2=(m2 * c2 * math.cos(d2), m2 * c2 * math.sin(d2)),
             **kwargs,  # type: ignore[arg-type]
         )
         return base.with_payload(payload) if payload else base
 
     def with_payload(self, mass: float) -> TwoLinkArmParams:
-        """A copy with a point mass (kg) added at the tip of link 2 (negative removes)."""
+        """A copy with a point mass (kg) added at the tip of link 2 (negative removes).
+
+        The mass adds to the inertia (p1..p3) and to the first mass moments: m l1 to
+        link 1's (at its far end), m l2 to link 2's, both along the links' axes, so
+        it adds to the gravity torque of a vertical arm.
+        """
         if not np.isfinite(mass):
             raise ConfigError("payload", mass, "a finite mass in kg")
         if self.payload + mass < -1e-12:
             raise ConfigError("payload", mass, f"total payload >= 0 (now {self.payload} kg)")
+        mm1, mm2 = self.mass_moment1, self.mass_moment2
         return replace(
             self,
             p1=self.p1 + mass * (self.l1**2 + self.l2**2),
             p2=self.p2 + mass * self.l2**2,
             p3=self.p3 + mass * self.l1 * self.l2,
             payload=self.payload + mass,
+            mass_moment1=(mm1[0] + mass * self.l1, mm1[1]),
+            mass_moment2=(mm2[0] + mass * self.l2, mm2[1]),
         )
+
+    def gravity_coefficients(self) -> tuple[float, float, float, float]:
+        """(g1c, g1s, g2c, g2s), N m: g(q) of the module docstring from the gravity
+        vector and the mass moments (A = g_x m_y - g_y m_x, B = g_x m_x + g_y m_y)."""
+        gx, gy = self.gravity
+        out: list[float] = []
+        for mx, my in (self.mass_moment1, self.mass_moment2):
+            out += [gx * my - gy * mx + 0.0, gx * mx + gy * my + 0.0]  # no -0.0
+        return out[0], out[1], out[2], out[3]
+
+    @property
+    def has_gravity(self) -> bool:
+        """True if any gravity coefficient is nonzero (a vertical arm with mass)."""
+        return any(c != 0.0 for c in self.gravity_coefficients())
 
     def to_array(self) -> FloatArray:
         """Flat float64 vector in the kernels' layout."""
@@ -338,21 +503,28 @@ class TwoLinkArmParams:
         p[_P_V_STICTION] = self.stiction_velocity
         p[_P_V_SMOOTH] = self.smooth_velocity
         p[_P_TAU_MAX : _P_TAU_MAX + 2] = self.tau_max
+        p[_P_P4] = self.p4
+        p[_P_GRAVITY] = 1.0 if self.has_gravity else 0.0
+        p[_P_G1C], p[_P_G1S], p[_P_G2C], p[_P_G2S] = self.gravity_coefficients()
         return p
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        for k in ("viscous", "coulomb", "tau_max"):
+        for k in PAIR_FIELDS:
             d[k] = list(d[k])
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> TwoLinkArmParams:
         d = dict(d)
-        for k in ("viscous", "coulomb", "tau_max"):
+        for k in PAIR_FIELDS:
             if k in d:
                 d[k] = tuple(float(x) for x in d[k])
         return cls(**d)
+
+
+#: fields of :class:`TwoLinkArmParams` that hold one number per joint (or an (x, y) pair)
+PAIR_FIELDS = ("viscous", "coulomb", "tau_max", "gravity", "mass_moment1", "mass_moment2")
 
 
 class TwoLinkArm(PlantBase):
@@ -404,12 +576,16 @@ class TwoLinkArm(PlantBase):
         return self._new(self.params.with_payload(mass))
 
     def scaled(self, factor: float) -> TwoLinkArm:
-        """Inertia and friction parameters multiplied by ``factor`` (a model mismatch)."""
+        """Inertia, mass-moment (so gravity) and friction parameters multiplied by
+        ``factor`` (a model mismatch); the gravity vector and the lengths are kept."""
         pr = self.params
         return self._new(replace(
             pr, p1=pr.p1 * factor, p2=pr.p2 * factor, p3=pr.p3 * factor,
+            p4=pr.p4 * factor,
             viscous=tuple(v * factor for v in pr.viscous),  # type: ignore[arg-type]
             coulomb=tuple(v * factor for v in pr.coulomb),  # type: ignore[arg-type]
+            mass_moment1=tuple(v * factor for v in pr.mass_moment1),  # type: ignore[arg-type]
+            mass_moment2=tuple(v * factor for v in pr.mass_moment2),  # type: ignore[arg-type]
         ))
 
     # -- variants (nominal models, parameter changes) -----------------------------------
@@ -419,8 +595,9 @@ class TwoLinkArm(PlantBase):
         Parameters
         ----------
         scale : float
-            Factor (> 0) on p1, p2, p3 (so on M(q) and C) and on the viscous and
-            Coulomb coefficients (:meth:`scaled`); 1 gives an exact model.
+            Factor (> 0) on p1..p4 (so on M(q) and C), on the mass moments (so on
+            g(q)) and on the viscous and Coulomb coefficients (:meth:`scaled`); 1 gives
+            an exact model.
 
         Raises
         ------
@@ -437,8 +614,9 @@ class TwoLinkArm(PlantBase):
         Parameters
         ----------
         payload : float
-            Point mass added at the tip of link 2, kg (:meth:`TwoLinkArmParams.with_payload`;
-            a negative value removes part of a payload already carried).
+            Point mass added at the tip of link 2, kg (:meth:`TwoLinkArmParams.with_payload`:
+            to the inertia and, on a vertical arm, to the gravity torque; a negative
+            value removes part of a payload already carried).
         friction_scale : float
             Factor (>= 0) on the viscous and Coulomb coefficients.
 
@@ -472,7 +650,7 @@ class TwoLinkArm(PlantBase):
         arm_mass_matrix(self.p, q, M)
 
     def bias_into(self, q: FloatArray, dq: FloatArray, h: FloatArray) -> None:
-        """Write C(q, q') q' + f(q') into the (2,) float64 array h (no allocation)."""
+        """Write C(q, q') q' + f(q') + g(q) into the (2,) float64 array h (no allocation)."""
         arm_bias(self.p, q, dq, h)
 
     def coriolis(self, q: FloatArray, dq: FloatArray) -> FloatArray:
@@ -486,13 +664,16 @@ class TwoLinkArm(PlantBase):
         return f
 
     def bias(self, q: FloatArray, dq: FloatArray) -> FloatArray:
-        """C(q, q') q' + f(q') (N m); no gravity on this arm."""
+        """C(q, q') q' + f(q') + g(q) (N m); g = 0 on a horizontal arm."""
         h = np.empty(2)
         arm_bias(self.p, np.asarray(q, float), np.asarray(dq, float), h)
         return h
 
     def gravity(self, q: FloatArray) -> FloatArray:
-        return np.zeros(2)
+        """The gravity torque g(q) (N m): zeros on a horizontal arm."""
+        g = np.empty(2)
+        arm_gravity(self.p, np.asarray(q, float), g)
+        return g
 
     def inverse_dynamics(self, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
         tau = np.empty(2)
@@ -501,43 +682,65 @@ class TwoLinkArm(PlantBase):
         return tau
 
     # -- linear parameterisation (adaptive control) -------------------------------------
-    #: names of :meth:`regressor_parameters`, in the regressor's column order
+    #: names of the columns of the paper's (horizontal, p4 = 0) arm, in column order
     REGRESSOR_PARAMETERS = ("p1", "p2", "p3", "fv1", "fv2", "fc1", "fc2")
+    #: the further columns of an arm with p4 != 0 and of a vertical arm (:meth:`regressor`)
+    P4_PARAMETER = ("p4",)
+    GRAVITY_PARAMETERS = ("g1c", "g1s", "g2c", "g2s")
+
+    def _regressor_columns(self) -> np.ndarray:
+        """Indices of this arm's columns among the 12 of :func:`arm_regressor`."""
+        cols = list(range(7))
+        if self.params.p4 != 0.0:
+            cols.append(7)
+        if self.params.has_gravity:
+            cols += [8, 9, 10, 11]
+        return np.array(cols, dtype=np.int64)
 
     def regressor_parameter_names(self) -> tuple[str, ...]:
         """Names of the columns of :meth:`regressor`: p1, p2, p3 (kg m^2), the viscous
-        coefficients fv1, fv2 (N m s/rad) and the Coulomb levels fc1, fc2 (N m)."""
-        return self.REGRESSOR_PARAMETERS
+        coefficients fv1, fv2 (N m s/rad) and the Coulomb levels fc1, fc2 (N m); then
+        p4 (kg m^2) if this arm has p4 != 0, and the gravity coefficients g1c, g1s,
+        g2c, g2s (N m) if it has gravity. The parameterisation is the arm's structure:
+        the paper's arm keeps its seven."""
+        names: tuple[str, ...] = self.REGRESSOR_PARAMETERS
+        if self.params.p4 != 0.0:
+            names += self.P4_PARAMETER
+        if self.params.has_gravity:
+            names += self.GRAVITY_PARAMETERS
+        return names
 
     def regressor_parameters(self) -> FloatArray:
-        """theta = (p1, p2, p3, fv1, fv2, fc1, fc2) of this arm (:meth:`regressor`)."""
+        """theta of this arm in the order of :meth:`regressor_parameter_names`."""
         pr = self.params
-        return np.array([pr.p1, pr.p2, pr.p3, *pr.viscous, *pr.coulomb], dtype=float)
+        full = np.array([pr.p1, pr.p2, pr.p3, *pr.viscous, *pr.coulomb, pr.p4,
+                         *pr.gravity_coefficients()], dtype=float)
+        return full[self._regressor_columns()]
 
     def regressor(self, q: FloatArray, dq: FloatArray, dq_r: FloatArray,
                   ddq_r: FloatArray) -> FloatArray:
-        """Y (2, 7) with Y theta = M(q) q_r'' + C(q, q') q_r' + f(q') (Slotine-Li's form).
+        """Y (2, n_theta) with Y theta = M(q) q_r'' + C(q, q') q_r' + f(q') + g(q)
+        (Slotine-Li's form), theta = :meth:`regressor_parameters`.
 
         C is the Christoffel form of the module docstring; f the kinetic friction
         F_v q' + F_c sgn(q') (tanh(q' / smooth_velocity) for the smooth model), as in
         :meth:`inverse_dynamics`, which it equals for q_r' = q', q_r'' = q''.
         """
-        q, dq, v, a = (np.asarray(x, dtype=float) for x in (q, dq, dq_r, ddq_r))
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
-        Y = np.zeros((2, 7))
-        Y[0, 0] = a[0]
-        Y[0, 1] = a[1]
-        Y[1, 1] = a[0] + a[1]
-        # p3: inertia terms and the Christoffel Coriolis terms C(q, q') q_r'
-        Y[0, 2] = c2 * (2.0 * a[0] + a[1]) - s2 * (dq[1] * v[0] + (dq[0] + dq[1]) * v[1])
-        Y[1, 2] = c2 * a[0] + s2 * dq[0] * v[0]
-        for i in range(2):
-            Y[i, 3 + i] = dq[i]
-            if self.params.friction_model == "smooth":
-                Y[i, 5 + i] = math.tanh(dq[i] / self.params.smooth_velocity)
-            else:
-                Y[i, 5 + i] = float(np.sign(dq[i]))
+        Y = np.empty((2, len(self.regressor_parameter_names())))
+        self.regressor_into(q, dq, dq_r, ddq_r, Y)
         return Y
+
+    def regressor_into(self, q: FloatArray, dq: FloatArray, dq_r: FloatArray,
+                       ddq_r: FloatArray, Y: FloatArray) -> None:
+        """Write :meth:`regressor` into the (2, n_theta) float64 array Y (a structure
+        model for :class:`~nsmc.controllers.slotine_li.SlotineLi`)."""
+        full = self.__dict__.get("_regressor_scratch")
+        if full is None:
+            full = self._regressor_scratch = np.empty((2, 12))
+            self._regressor_cols = self._regressor_columns()
+        arm_regressor(self.p, np.asarray(q, float), np.asarray(dq, float),
+                      np.asarray(dq_r, float), np.asarray(ddq_r, float), full)
+        np.take(full, self._regressor_cols, axis=1, out=Y)
 
     def forward_dynamics(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
         ddq = np.empty(2)
@@ -546,9 +749,19 @@ class TwoLinkArm(PlantBase):
         return ddq
 
     def energy(self, q: FloatArray, dq: FloatArray) -> float:
-        """Kinetic energy 0.5 q'^T M(q) q' (J); the arm is horizontal (no potential)."""
+        """Kinetic plus potential energy, 0.5 q'^T M(q) q' + P(q) (J).
+
+        P(q) = g1c sin q1 - g1s cos q1 + g2c sin(q1 + q2) - g2s cos(q1 + q2), whose
+        gradient is g(q) (zero on a horizontal arm): conserved without friction and
+        torque.
+        """
+        q = np.asarray(q, float)
         dq = np.asarray(dq, float)
-        return float(0.5 * dq @ self.mass_matrix(q) @ dq)
+        g1c, g1s, g2c, g2s = self.params.gravity_coefficients()
+        a12 = q[0] + q[1]
+        potential = (g1c * math.sin(q[0]) - g1s * math.cos(q[0])
+                     + g2c * math.sin(a12) - g2s * math.cos(a12))
+        return float(0.5 * dq @ self.mass_matrix(q) @ dq + potential)
 
     def advance(self, q, dq, tau, h):
         x = np.concatenate([np.asarray(q, float), np.asarray(dq, float)])
