@@ -35,10 +35,29 @@ sets the faithful reading, ``recommended()`` the documented recommended preset
 ``adapt_stop_error``
     G and K stop adapting while every joint's position error is below this (rad);
     0 never stops. The paper says adaptation "should be stopped" but gives no level.
+
+NN1 stabilisers, beside the printed backpropagation (all off in ``paper()``; the
+measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
+
+``nn1_step``
+    ``"plain"`` (faithful: step mu) or ``"normalised"`` (each layer's step is
+    mu / (1 + |x|^2) with x that layer's input, Z for the hidden layer and the hidden
+    outputs Y for the output layer: the normalised-gradient (NLMS) step, so the
+    learning loop's gain does not grow as the hidden units open up).
+``nn1_leak``, ``nn1_leak_rule``
+    A leak on every NN1 weight, W += ... - mu sigma W (``"sigma"``-modification) or
+    - mu sigma |U_c / U_max| W (``"e"``-modification, leak only while there is an
+    error signal); 0 off.
+``nn1_dead_zone``
+    No learning from output j while |U_c,j| < nn1_dead_zone x U_max,j (a dead zone on
+    the error signal); 0 off.
+``nn1_weight_max``
+    Every NN1 weight is projected onto [-w, w] after each update; inf off.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -64,6 +83,8 @@ from .switching import shifted_sigmoid
 NN2_INCREMENTS = ("per_sample", "rate")
 INTEGRALS = ("rectangle", "trapezoid")
 NN1_DERIVATIVES = ("printed", "exact")
+NN1_STEPS = ("plain", "normalised")
+NN1_LEAK_RULES = ("sigma", "e")
 
 
 # --------------------------------------------------------------------------------------
@@ -87,7 +108,13 @@ NP_USE_NN1 = 16
 NP_ADAPT_NN2 = 17
 NP_BL_RULE = 18  # 1: (38),(42) boundary layer; 0: (37),(41) everywhere
 NP_NN1_OUT_FACTOR = 19  # 0.5 as printed in (28)
-NP_HEADER = 24
+# NN1 stabilisers (all off in the faithful form; module docstring, "nn1_*")
+NP_NN1_NORMALISED = 20  # 1: step mu / (1 + |Z|^2)
+NP_NN1_LEAK = 21  # sigma of the sigma- or e-modification; 0 off
+NP_NN1_EMOD = 22  # 1: e-modification (leak x |U_c / U_max|); 0: sigma-modification
+NP_NN1_DEAD_ZONE = 23  # no learning from output j while |U_c,j| < this x U_max,j
+NP_NN1_WEIGHT_MAX = 24  # weights projected onto [-w, w]; 0 off
+NP_HEADER = 32
 
 
 @kernel(inline=True)
@@ -246,17 +273,55 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
     if use_nn1 and p[NP_LEARN_NN1] != 0.0:
         mu = p[NP_MU]
         hf = p[NP_HIDDEN_FACTOR]
+        if p[NP_NN1_DEAD_ZONE] != 0.0:
+            for j in range(m):
+                if abs(diag[d_uc + j]) < p[NP_NN1_DEAD_ZONE] * p[o_umax + j]:
+                    s[o_dy + j] = 0.0
+        mu_out = mu
+        if p[NP_NN1_NORMALISED] != 0.0:  # each layer's step over 1 + |its input|^2
+            zz = 0.0
+            for i in range(nz):
+                zz += s[o_z + i] * s[o_z + i]
+            yy = 0.0
+            for i in range(nh):
+                yy += s[o_y + i] * s[o_y + i]
+            mu = mu / (1.0 + zz)
+            mu_out = mu_out / (1.0 + yy)
+        leak = p[NP_NN1_LEAK]
+        if leak != 0.0:
+            if p[NP_NN1_EMOD] != 0.0:
+                en = 0.0
+                for j in range(m):
+                    r = diag[d_uc + j] / p[o_umax + j]
+                    en += r * r
+                leak = leak * math.sqrt(en)
+            leak = mu * leak
         for jh in range(4 * n):
             back = 0.0
             for k in range(m):
                 back += s[o_dy + k] * s[o_wy + k * nh + jh]
             yj = s[o_y + jh]
             dz = back * (1.0 - yj * yj) * hf
-            for i in range(nz):
-                s[o_wz + jh * nz + i] += mu * dz * s[o_z + i]
+            if leak != 0.0:
+                for i in range(nz):
+                    w = s[o_wz + jh * nz + i]
+                    s[o_wz + jh * nz + i] = w + mu * dz * s[o_z + i] - leak * w
+            else:
+                for i in range(nz):
+                    s[o_wz + jh * nz + i] += mu * dz * s[o_z + i]
         for j in range(m):
-            for i in range(nh):
-                s[o_wy + j * nh + i] += mu * s[o_dy + j] * s[o_y + i]
+            if leak != 0.0:
+                for i in range(nh):
+                    w = s[o_wy + j * nh + i]
+                    s[o_wy + j * nh + i] = w + mu_out * s[o_dy + j] * s[o_y + i] - leak * w
+            else:
+                for i in range(nh):
+                    s[o_wy + j * nh + i] += mu_out * s[o_dy + j] * s[o_y + i]
+        wmax = p[NP_NN1_WEIGHT_MAX]
+        if wmax > 0.0:
+            for i in range(o_wz, o_g):  # W_z and W_y are contiguous, before G
+                w = s[i]
+                s[i] = -wmax if w < -wmax else (wmax if w > wmax else w)
 
     # ---- NN2 adaptation (37)/(38) for K and (41)/(42) for G, masked and clamped
     adapt = p[NP_ADAPT_NN2] != 0.0
@@ -359,6 +424,8 @@ class NSMC(Controller):
         U = K h(G E).
     weight_init : float
         NN1 weights start uniform in [-weight_init, weight_init] from the seed.
+    nn1_step, nn1_leak, nn1_leak_rule, nn1_dead_zone, nn1_weight_max : see module
+        docstring (NN1 stabilisers; off by default).
     """
 
     name = "nsmc"
@@ -387,6 +454,11 @@ class NSMC(Controller):
     learn_nn1: bool
     adapt_nn2: bool
     weight_init: float
+    nn1_step: str
+    nn1_leak: float
+    nn1_leak_rule: str
+    nn1_dead_zone: float
+    nn1_weight_max: float
 
     def __init__(
         self, *, n_joints: int = 2, Ts: float = PAPER_TS, mu: float = PAPER_MU,
@@ -399,7 +471,9 @@ class NSMC(Controller):
         nn1_derivative: str = "printed", nn1_bias: bool = False,
         adapt_stop_error: float = 1e-3, boundary_layer_rule: bool = True,
         use_nn1: bool = True, learn_nn1: bool = True, adapt_nn2: bool = True,
-        weight_init: float = 0.01,
+        weight_init: float = 0.01, nn1_step: str = "plain", nn1_leak: float = 0.0,
+        nn1_leak_rule: str = "sigma", nn1_dead_zone: float = 0.0,
+        nn1_weight_max: float = math.inf,
     ) -> None:
         self._store(
             n_joints=n_joints, Ts=Ts, mu=mu, gammas=gammas, G_init=G_init, G_min=G_min,
@@ -410,26 +484,48 @@ class NSMC(Controller):
             nn1_bias=nn1_bias, adapt_stop_error=adapt_stop_error,
             boundary_layer_rule=boundary_layer_rule, use_nn1=use_nn1,
             learn_nn1=learn_nn1, adapt_nn2=adapt_nn2, weight_init=weight_init,
+            nn1_step=nn1_step, nn1_leak=nn1_leak, nn1_leak_rule=nn1_leak_rule,
+            nn1_dead_zone=nn1_dead_zone, nn1_weight_max=nn1_weight_max,
         )
 
     # --- presets ---------------------------------------------------------------------
     @classmethod
-    def paper(cls, **overrides: Any) -> NSMC:
-        """The faithful form with every published value (EQUATIONS.md)."""
-        return cls(**overrides)
+    def paper(cls, plant: Any = None, reference: Any = None, **overrides: Any) -> NSMC:
+        """The faithful form with every published value (EQUATIONS.md).
 
-    @classmethod
-    def recommended(cls, **overrides: Any) -> NSMC:
-        """The recommended preset (docs/reproduction.md gives the evidence)."""
-        kw: dict[str, Any] = dict(RECOMMENDED_OVERRIDES)
+        With a ``plant``, the published gains carry over as fractions of the published
+        arm's torque limits (:func:`faithful_sizing`); on the paper arm that is the
+        published values themselves. ``reference`` is accepted for a uniform signature
+        (the faithful form's normalisation is the published-style (pi, 5)).
+        """
+        kw = faithful_sizing(plant, overrides) if plant is not None else {}
         kw.update(overrides)
         return cls(**kw)
 
     @classmethod
-    def model_free(cls, **overrides: Any) -> NSMC:
-        """Fixed-gain SMC without equivalent control: U = K h(G E), both networks frozen."""
-        kw: dict[str, Any] = dict(use_nn1=False, learn_nn1=False, adapt_nn2=False)
+    def recommended(cls, plant: Any = None, reference: Any = None,
+                    **overrides: Any) -> NSMC:
+        """The recommended preset sized for ``plant`` and ``reference`` by
+        :func:`recommended_sizing` (torque limits, the reference's maxima, the sample
+        time; no model). Without a plant: the paper arm and the paper's reference.
+        docs/reproduction.md and docs/any_manipulator.md give the evidence."""
+        if plant is None:
+            plant, reference = _paper_task(reference)
+        kw = recommended_sizing(plant, reference, overrides)
         kw.update(overrides)
+        return cls(**kw)
+
+    @classmethod
+    def model_free(cls, plant: Any = None, reference: Any = None,
+                   **overrides: Any) -> NSMC:
+        """The exact model-free twin of ``recommended(plant, reference)``: the same G
+        and K, both networks off (U = K h(G E), fixed gains). Without a plant, the
+        twin of the paper-arm sizing (``recommended()``)."""
+        if plant is None:
+            plant, reference = _paper_task(reference)
+        kw = recommended_sizing(plant, reference, overrides)
+        kw.update(overrides)
+        kw.update(MODEL_FREE)
         return cls(**kw)
 
     @classmethod
@@ -444,15 +540,7 @@ class NSMC(Controller):
         """
         m = int(n_joints)
         U = np.broadcast_to(np.asarray(U_max, dtype=float), (m,)).copy()
-        eye = np.eye(m)
-        G_init = np.hstack([20.0 * eye, 1.0 * eye])
-        G_min = np.hstack([1.0 * eye, 0.5 * eye])
-        G_max = np.hstack([100.0 * eye, 5.0 * eye])
-        K_init = np.diag(K_fraction * U)
-        K_min = np.diag(0.04 * U) - (1 - eye)
-        K_max = np.diag(U) + (1 - eye)
-        kw: dict[str, Any] = dict(n_joints=m, U_max=U, G_init=G_init, G_min=G_min,
-                                  G_max=G_max, K_init=K_init, K_min=K_min, K_max=K_max)
+        kw: dict[str, Any] = dict(n_joints=m, U_max=U, **_gains_for(U, K_fraction))
         kw.update(overrides)
         return cls(**kw)
 
@@ -498,7 +586,8 @@ class NSMC(Controller):
             raise ConfigError("nsmc.G_min", v["G_min"].tolist(),
                               "velocity coefficients G[j, m+j] > 0 (S_j must contain e_j')")
         for name, allowed in (("nn2_increments", NN2_INCREMENTS), ("integral", INTEGRALS),
-                              ("nn1_derivative", NN1_DERIVATIVES)):
+                              ("nn1_derivative", NN1_DERIVATIVES), ("nn1_step", NN1_STEPS),
+                              ("nn1_leak_rule", NN1_LEAK_RULES)):
             x = getattr(self, name)
             if not (isinstance(x, str) and x in allowed):
                 raise ConfigError(f"nsmc.{name}", x, f"one of {allowed}")
@@ -511,10 +600,24 @@ class NSMC(Controller):
             v[name] = x = float(as_matrix(f"nsmc.{name}", getattr(self, name), ()))
             if not x > 0:
                 raise ConfigError(f"nsmc.{name}", x, "a number > 0")
-        for name in ("mu", "integral_leak", "adapt_stop_error", "weight_init"):
+        for name in ("mu", "integral_leak", "adapt_stop_error", "weight_init", "nn1_leak"):
             v[name] = x = float(as_matrix(f"nsmc.{name}", getattr(self, name), ()))
             if not x >= 0:
                 raise ConfigError(f"nsmc.{name}", x, "a number >= 0")
+        x = self.nn1_dead_zone
+        try:
+            v["nn1_dead_zone"] = float(x)
+        except (TypeError, ValueError):
+            v["nn1_dead_zone"] = math.nan
+        if isinstance(x, bool) or not 0.0 <= v["nn1_dead_zone"] < 1.0:
+            raise ConfigError("nsmc.nn1_dead_zone", x, "a number in [0, 1) (fraction of U_max)")
+        x = self.nn1_weight_max
+        try:
+            v["nn1_weight_max"] = float(x)
+        except (TypeError, ValueError):
+            v["nn1_weight_max"] = math.nan
+        if isinstance(x, bool) or not v["nn1_weight_max"] > 0.0:
+            raise ConfigError("nsmc.nn1_weight_max", x, "a number > 0 (inf: no projection)")
         return v
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
@@ -541,6 +644,12 @@ class NSMC(Controller):
         p[NP_USE_NN1] = float(bool(self.use_nn1))
         p[NP_ADAPT_NN2] = float(bool(self.adapt_nn2))
         p[NP_BL_RULE] = float(bool(self.boundary_layer_rule))
+        p[NP_NN1_NORMALISED] = float(self.nn1_step == "normalised")
+        p[NP_NN1_LEAK] = v["nn1_leak"]
+        p[NP_NN1_EMOD] = float(self.nn1_leak_rule == "e")
+        p[NP_NN1_DEAD_ZONE] = v["nn1_dead_zone"]
+        w = v["nn1_weight_max"]
+        p[NP_NN1_WEIGHT_MAX] = w if math.isfinite(w) else 0.0
         p[o_umax:o_umax + m] = v["U_max"]
         p[o_zmax:o_zmax + 2 * n] = v["input_max"]
         p[o_gmin:o_gmin + m * n] = v["G_min"].ravel()
@@ -578,62 +687,145 @@ class NSMC(Controller):
                             learns=bool(self.use_nn1 and self.learn_nn1) or bool(self.adapt_nn2))
 
 
-# The recommended preset, chosen from the measured comparison of the open points in
-# docs/reproduction.md (``nsmc study``). Each entry is a deviation from, or a choice
-# beside, the faithful ``paper()`` form:
-RECOMMENDED_OVERRIDES: dict[str, Any] = {
+# --------------------------------------------------------------------------------------
+# Sizing rules: from what a user knows (torque limits, the reference, the sample time)
+# --------------------------------------------------------------------------------------
+# The recommended preset's readings of the open points, the same on every arm. Each is a
+# deviation from, or a choice beside, the faithful ``paper()`` form (docs/reproduction.md):
+RECOMMENDED_READINGS: dict[str, Any] = {
     # (37), (41) read as rates (x Ts): per-sample increments drive K and G to their
     # lower limits within seconds and the error grows ~10x.
     "nn2_increments": "rate",
-    # Bias inputs let NN1 represent offsets (friction) without saturating hidden units.
+    # Bias inputs let NN1 represent offsets (friction, gravity) without saturating
+    # hidden units.
     "nn1_bias": True,
-    # Normalise Z by the reference's own maxima (|q_d| <= 1.5 rad, |q_d'| <= 2.8 rad/s).
-    "input_max": (1.5, 3.0),
-    # NN1 output scale at the equivalent control's range, not the actuator limit: on the
-    # paper reference U_eq peaks at 86 / 12 N m in the initial transient and stays within
-    # 27 / 4.3 N m after it (SMC with the true model, measured).
-    "U_max": (100.0, 40.0),
-    # A deviation from the published 0.04: with the normalisation above, mu = 0.04 leaves
-    # the base joint's U_eq_hat at ~0.4 relative error after 100 s; 0.2 reaches ~0.17.
+    # A deviation from the published 0.04: with Z normalised by the reference's maxima,
+    # mu = 0.04 leaves the paper arm's base-joint U_eq_hat at ~0.4 relative error after
+    # 100 s; 0.2 reaches ~0.17.
     "mu": 0.2,
 }
+#: K_init = K_FRACTION x tau_max (the paper's base joint: 400 / 500 N m)
+K_FRACTION = 0.8
+#: NN1's output scale U_max = NN1_SCALE_FRACTION x tau_max. The scale must cover the
+#: equivalent control (a vertical arm's gravity torque reaches ~0.4 tau_max of its
+#: elbow) and small enough that NN1 works in its sigmoid's linear range; the measured
+#: comparison of 0.2, 0.3, 0.5 and 1 on five arms is in docs/any_manipulator.md.
+NN1_SCALE_FRACTION = 0.5
+#: floors of the normalising maxima, for a joint the reference holds still (rad, rad/s)
+INPUT_MAX_FLOOR = (0.1, 0.1)
+#: the published arm's torque limits, which the published gains are fractions of
+PAPER_TAU_MAX = (500.0, 200.0)
+#: the hyperparameters a sizing rule takes from the torque limits
+TORQUE_SIZED = ("K_init", "K_min", "K_max", "U_max")
 
-
-# --------------------------------------------------------------------------------------
-# Presets (config kinds)
-# --------------------------------------------------------------------------------------
 MODEL_FREE = {"use_nn1": False, "learn_nn1": False, "adapt_nn2": False}
 
 
-def _sized(plant: Any, Ts: float, preset: dict[str, Any], hyper: dict[str, Any]) -> NSMC:
-    """NSMC for ``plant``: the paper's values on a two-joint plant, the paper's 2-DOF
-    rule (:meth:`NSMC.for_joints`, U_max = the plant's torque limits) on any other;
-    then ``preset`` (except U_max and input_max, which the 2-DOF values do not carry
-    over to other arms), then the config's ``hyper``."""
+def _gains_for(U: np.ndarray, K_fraction: float) -> dict[str, Any]:
+    """The paper's 2-DOF rule for m joints with torque scale U (m,)."""
+    m = U.size
+    eye = np.eye(m)
+    return dict(G_init=np.hstack([20.0 * eye, 1.0 * eye]),
+                G_min=np.hstack([1.0 * eye, 0.5 * eye]),
+                G_max=np.hstack([100.0 * eye, 5.0 * eye]),
+                K_init=np.diag(K_fraction * U), K_min=np.diag(0.04 * U) - (1 - eye),
+                K_max=np.diag(U) + (1 - eye))
+
+
+def _torque_scale(plant: Any, given: dict[str, Any]) -> np.ndarray:
+    """The plant's finite torque limits; infinite or missing limits are refused unless
+    every torque-sized hyperparameter is given (then any placeholder will do)."""
+    from .sizing import finite_limits, torque_limits
+
+    tau = finite_limits(plant)
+    if tau is None:
+        if all(k in given for k in TORQUE_SIZED):
+            return np.ones(int(plant.n_joints))
+        return torque_limits(plant, "NSMC", TORQUE_SIZED)
+    return tau
+
+
+def faithful_sizing(plant: Any, given: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The faithful form's sizing for ``plant``: the published G, and K and NN1's U_max
+    as the published fractions of the published arm's limits (500 / 200 N m), applied
+    to the plant's torque limits. On a two-joint arm each joint keeps its published
+    fraction (K_init 0.8 / 0.675, K_min 0.04 / 0.005, K_max and U_max 1); on m != 2
+    joints, the paper's 2-DOF rule (:meth:`NSMC.for_joints`, the base joint's fractions).
+    On the paper arm this is exactly the published values."""
     m = int(plant.n_joints)
-    kw: dict[str, Any] = {"Ts": Ts}
+    tau = _torque_scale(plant, given or {})
+    kw: dict[str, Any] = {"n_joints": m}
     if m == 2:
-        kw.update(preset)
+        r = tau / np.asarray(PAPER_TAU_MAX)
+        kw.update(K_init=np.asarray(PAPER_K_INIT) * np.diag(r) + 0.0,
+                  K_min=_scaled_diag(PAPER_K_MIN, r), K_max=_scaled_diag(PAPER_K_MAX, r),
+                  U_max=np.asarray(PAPER_TAU_MAX) * r)
     else:
-        kw.update(NSMC.for_joints(m, U_max=np.asarray(plant.tau_max, float)).get_params())
-        kw.update({k: v for k, v in preset.items() if k not in MODEL_FREE
-                   and k not in ("U_max", "input_max")})
-        kw["Ts"] = Ts
-    kw.update(hyper)
-    if preset is MODEL_FREE:
-        kw.update(MODEL_FREE)
-    return NSMC(**kw)
+        kw.update(U_max=tau, **_gains_for(tau, K_FRACTION))
+    return kw
 
 
-def _preset(overrides: dict[str, Any]) -> Any:
+def _scaled_diag(published: Any, r: np.ndarray) -> np.ndarray:
+    """A published 2 x 2 gain with its diagonal scaled by r (off-diagonals kept, N m)."""
+    a = np.array(published, dtype=float)
+    a[np.diag_indices(2)] = np.diag(a) * r
+    return a
+
+
+def recommended_sizing(plant: Any, reference: Any = None,
+                       given: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The recommended preset's hyperparameters for ``plant`` and ``reference``.
+
+    The same rule on every arm, from what a user knows: the torque limits tau_max (K by
+    the paper's 2-DOF rule with K_init = 0.8 tau_max; NN1's output scale U_max =
+    0.5 tau_max), the reference's maxima per joint (Z normalised by max |q_d| and
+    max |q_d'|, floored at 0.1; the published-style (pi, 5) without a reference) and
+    the readings of :data:`RECOMMENDED_READINGS`. Infinite torque limits: a
+    ConfigError naming the controller keys to give instead.
+    """
+    from ..trajectories import reference_bounds
+
+    m = int(plant.n_joints)
+    tau = _torque_scale(plant, given or {})
+    kw: dict[str, Any] = dict(RECOMMENDED_READINGS)
+    kw.update(n_joints=m, U_max=NN1_SCALE_FRACTION * tau, **_gains_for(tau, K_FRACTION))
+    if reference is not None:
+        b = reference_bounds(reference)
+        qmax = np.maximum(np.broadcast_to(np.asarray(b.q, float), (m,)), INPUT_MAX_FLOOR[0])
+        vmax = np.maximum(np.broadcast_to(np.asarray(b.dq, float), (m,)), INPUT_MAX_FLOOR[1])
+        kw["input_max"] = np.concatenate([qmax, vmax, qmax, vmax])
+    return kw
+
+
+def _paper_task(reference: Any) -> tuple[Any, Any]:
+    """The paper arm and (unless given) the paper's reference."""
+    from ..plants.two_link import TwoLinkArm
+    from ..trajectories import paper_reference
+
+    return TwoLinkArm.paper(), (reference if reference is not None else paper_reference())
+
+
+# --------------------------------------------------------------------------------------
+# Presets (config kinds): each the same rule on every plant
+# --------------------------------------------------------------------------------------
+def _kind(make: Any, forced: dict[str, Any] | None = None) -> Any:
     def build(plant: Any, Ts: float, /, reference: Any = None, **hyper: Any) -> NSMC:
-        return _sized(plant, Ts, overrides, hyper)
+        kw: dict[str, Any] = {"Ts": Ts}
+        kw.update(hyper)
+        kw.update(forced or {})
+        return make(plant, reference, **kw)
     return build
 
 
-register_preset("nsmc", NSMC, _preset({}),
-                description="NSMC, the faithful form (NSMC.paper())")
-register_preset("nsmc_recommended", NSMC, _preset(RECOMMENDED_OVERRIDES),
-                description="NSMC, the recommended preset (NSMC.recommended())")
-register_preset("smc_model_free", NSMC, _preset(MODEL_FREE),
-                description="U = K h(G E), fixed gains, no model (NSMC.model_free())")
+register_preset("nsmc", NSMC, _kind(NSMC.paper),
+                description="NSMC, the faithful form (NSMC.paper(plant)): the published "
+                            "gains as fractions of the torque limits")
+register_preset("nsmc_recommended", NSMC, _kind(NSMC.recommended),
+                description="NSMC, the recommended preset (NSMC.recommended(plant, "
+                            "reference)), sized from the torque limits and the reference")
+register_preset("smc_model_free", NSMC, _kind(NSMC.paper, MODEL_FREE),
+                description="U = K h(G E), fixed gains, no model: the faithful form's "
+                            "twin (the paper's published gains on the paper arm)")
+register_preset("nsmc_recommended_model_free", NSMC, _kind(NSMC.recommended, MODEL_FREE),
+                description="U = K h(G E), fixed gains, no model: the recommended "
+                            "preset's exact twin (NSMC.model_free(plant, reference))")

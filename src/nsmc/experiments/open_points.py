@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import NSMC, SMC
-from ..controllers.nsmc import RECOMMENDED_OVERRIDES
+from ..controllers.nsmc import recommended_sizing
 from ..errors import ConfigError
 from ..io import atomic_write_text
 from ..plants import TwoLinkArm
@@ -28,6 +28,9 @@ from .pipeline import Scenario, scenario_metrics
 
 RATE = {"nn2_increments": "rate"}
 NN1 = {"nn1_bias": True, "input_max": (1.5, 3.0), "U_max": (100.0, 40.0)}
+#: NSMC.recommended() on the paper arm: the sizing rule's values
+REC = {k: v for k, v in recommended_sizing(TwoLinkArm.paper(), paper_reference()).items()
+       if k != "n_joints"}
 
 #: name -> (description, overrides of NSMC.paper())
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -50,8 +53,23 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                   {**RATE, "U_max": (100.0, 40.0)}),
     "rate_nn1": ("rate + biases + reference maxima + U_max (100, 40), mu = 0.04",
                  {**RATE, **NN1}),
-    "recommended": ("NSMC.recommended(): rate_nn1 with mu = 0.2", dict(RECOMMENDED_OVERRIDES)),
-    "recommended_mu1": ("recommended with mu = 1", {**RECOMMENDED_OVERRIDES, "mu": 1.0}),
+    "rate_nn1_mu0.2": ("rate_nn1 with mu = 0.2 (the recommended preset of release 1)",
+                       {**RATE, **NN1, "mu": 0.2}),
+    "recommended": ("NSMC.recommended(): the sizing rule (K 0.8 tau_max, NN1 scale "
+                    "0.5 tau_max, Z by the reference's maxima, rate, biases, mu = 0.2)",
+                    REC),
+    "recommended_mu1": ("recommended with mu = 1", {**REC, "mu": 1.0}),
+    # NN1 stabilisers beside the recommended preset (NSMC module docstring)
+    "recommended_nlms": ("recommended, normalised (NLMS) NN1 step",
+                         {**REC, "nn1_step": "normalised"}),
+    "recommended_sigma": ("recommended, sigma-modification 0.01",
+                          {**REC, "nn1_leak": 0.01}),
+    "recommended_emod": ("recommended, e-modification 0.1",
+                         {**REC, "nn1_leak": 0.1, "nn1_leak_rule": "e"}),
+    "recommended_dead_zone": ("recommended, dead zone 2 % of U_max on U_c",
+                              {**REC, "nn1_dead_zone": 0.02}),
+    "recommended_projection": ("recommended, NN1 weights projected onto [-2, 2]",
+                               {**REC, "nn1_weight_max": 2.0}),
 }
 
 

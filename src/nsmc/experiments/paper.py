@@ -20,7 +20,12 @@ built by name with :meth:`PaperScenario.controller`:
 ``nsmc``
     The faithful NSMC, :meth:`NSMC.paper`.
 ``nsmc_recommended``
-    :meth:`NSMC.recommended`.
+    :meth:`NSMC.recommended` sized for the paper arm and its reference by the rule every
+    arm gets (:func:`nsmc.controllers.nsmc.recommended_sizing`).
+``nsmc_recommended_model_free``
+    Its exact model-free twin, :meth:`NSMC.model_free` (same G and K, networks off).
+
+C2 and C6 compare each NSMC variant with its own twin (:data:`TWINS`).
 
 The model-based controllers (computed torque, classical SMC) get their own nominal arm,
 ``TwoLinkArm.paper().scaled(nominal_scale)``: with the default ``nominal_scale = 1`` it
@@ -69,7 +74,7 @@ DEFAULT_DURATION = 200.0
 QUICK_DURATION = 8.0
 
 CONTROLLERS = ("pd", "computed_torque", "smc_sign", "smc_sat", "smc_sigmoid",
-               "smc_model_free", "nsmc", "nsmc_recommended")
+               "smc_model_free", "nsmc", "nsmc_recommended", "nsmc_recommended_model_free")
 # the literature baselines NSMC is measured against (docs/baselines.md), each built for
 # the paper arm by its own sizing rule
 BASELINES = ("super_twisting", "adaptive_smc", "terminal_smc", "slotine_li", "rbf_smc",
@@ -77,8 +82,12 @@ BASELINES = ("super_twisting", "adaptive_smc", "terminal_smc", "slotine_li", "rb
 # what `nsmc reproduce` runs by default
 DEFAULT_CONTROLLERS = CONTROLLERS + BASELINES
 # run a second time with the mid-run payload (C6)
-ROBUSTNESS_CONTROLLERS = ("nsmc", "nsmc_recommended", "smc_model_free") + BASELINES
+ROBUSTNESS_CONTROLLERS = ("nsmc", "nsmc_recommended", "smc_model_free",
+                          "nsmc_recommended_model_free") + BASELINES
 NSMC_VARIANTS = ("nsmc", "nsmc_recommended")
+#: each NSMC variant's model-free twin (same G and K, both networks off), which C2 and C6
+#: compare it with
+TWINS = {"nsmc": "smc_model_free", "nsmc_recommended": "nsmc_recommended_model_free"}
 
 
 @dataclass(frozen=True)
@@ -174,12 +183,14 @@ class PaperScenario:
         if name in ("smc_sign", "smc_sat", "smc_sigmoid"):
             return SMC(nominal=self.nominal(), switching=name[4:], G=PAPER_G_INIT,
                        K=PAPER_K_INIT)
-        if name == "smc_model_free":
-            return NSMC.model_free(Ts=self.Ts)
+        if name == "smc_model_free":  # the faithful form's twin: the published gains
+            return NSMC.paper(Ts=self.Ts, use_nn1=False, learn_nn1=False, adapt_nn2=False)
         if name == "nsmc":
             return NSMC.paper(Ts=self.Ts)
         if name == "nsmc_recommended":
-            return NSMC.recommended(Ts=self.Ts)
+            return NSMC.recommended(self.plant(), self.reference(), Ts=self.Ts)
+        if name == "nsmc_recommended_model_free":
+            return NSMC.model_free(self.plant(), self.reference(), Ts=self.Ts)
         if name in presets():  # any other registered controller, by its own sizing rule
             return build_controller(name, self.plant(), self.Ts, reference=self.reference())
         raise ConfigError("controller", name, f"one of {', '.join(controller_names())}")
@@ -277,7 +288,7 @@ CLAIM_TEXT = {
     "C1": "Chattering is eliminated: the NSMC's chattering index over the final cycle is "
           "<= 1% of the sign-switching SMC's on both joints.",
     "C2": "The error performance of SMC is improved: the NSMC's final-cycle RMS error is "
-          "below the model-free SMC's (U = K h(G E), same initial gains) on both joints "
+          "below its model-free twin's (U = K h(G E), same initial gains) on both joints "
           "(target: ratio <= 0.2).",
     "C3": "Almost model-free: the NSMC is constructed and run without any plant model "
           "(needs_model is False and no hyperparameter holds a model object).",
@@ -291,7 +302,7 @@ CLAIM_TEXT = {
     "C6": "Robust to parameter change: with a tip payload added at mid-run, the NSMC's "
           "RMS error over the last cycle (after the change) is within 2x its nominal "
           "value (the run without payload, same cycle), and its degradation ratio "
-          "(payload / nominal) is below the model-free SMC's, on both joints.",
+          "(payload / nominal) is below its model-free twin's, on both joints.",
 }
 
 
@@ -368,18 +379,19 @@ def evaluate_claims(scenario: PaperScenario, results: dict[str, SimulationResult
                 "ratio": _floats(ratio), "threshold": 0.01}))
         else:
             claims.append(_missing("C1", v, ["smc_sign"]))
+        tw = TWINS[v]  # the model-free twin C2 and C6 compare with
         # C2
-        if "smc_model_free" in metrics:
+        if tw in metrics:
             e, e_ref = np.asarray(mv["rms_error"], float), np.asarray(
-                metrics["smc_model_free"]["rms_error"], float)
+                metrics[tw]["rms_error"], float)
             ratio = e / e_ref
             ok = _all_finite(ratio)
             claims.append(_claim("C2", v, ok and bool(np.all(ratio < 1.0)), {
-                "rms_error": _floats(e), "smc_model_free_rms_error": _floats(e_ref),
+                "rms_error": _floats(e), "twin": tw, "twin_rms_error": _floats(e_ref),
                 "ratio": _floats(ratio), "target_ratio": 0.2},
                 meets_target=ok and bool(np.all(ratio <= 0.2))))
         else:
-            claims.append(_missing("C2", v, ["smc_model_free"]))
+            claims.append(_missing("C2", v, [tw]))
         # C3: by construction
         c = scenario.controller(v)
         hyper = model_hyperparameters(c)
@@ -405,28 +417,27 @@ def evaluate_claims(scenario: PaperScenario, results: dict[str, SimulationResult
                   and inc["slope1_increment_inside"] > 0)
         claims.append(_claim("C5", v, bool(holds5), inc))
         # C6
-        need = [n for n in (v, "smc_model_free") if n not in payload_results]
-        if need or "smc_model_free" not in results:
+        need = [n for n in (v, tw) if n not in payload_results]
+        if need or tw not in results:
             claims.append(_missing("C6", v, [f"{n} (payload)" for n in need]
-                                   + ([] if "smc_model_free" in results
-                                      else ["smc_model_free"])))
+                                   + ([] if tw in results else [tw])))
             continue
         w = scenario.payload_window()
         after = np.asarray(mt.rms_error(payload_results[v], w), float)
         nominal = np.asarray(mt.rms_error(results[v], w), float)
-        after_mf = np.asarray(mt.rms_error(payload_results["smc_model_free"], w), float)
-        nominal_mf = np.asarray(mt.rms_error(results["smc_model_free"], w), float)
+        after_mf = np.asarray(mt.rms_error(payload_results[tw], w), float)
+        nominal_mf = np.asarray(mt.rms_error(results[tw], w), float)
         ratio, ratio_mf = after / nominal, after_mf / nominal_mf
         ok = (_all_finite(ratio, ratio_mf) and payload_results[v].success
-              and payload_results["smc_model_free"].success)
+              and payload_results[tw].success)
         holds6 = ok and bool(np.all(ratio <= 2.0) and np.all(ratio < ratio_mf))
         claims.append(_claim("C6", v, holds6, {
             "payload_mass": scenario.payload_mass, "change_time": scenario.change_time,
             "window_after": list(w), "rms_error_after": _floats(after),
             "rms_error_nominal": _floats(nominal), "ratio": _floats(ratio),
-            "smc_model_free_rms_error_after": _floats(after_mf),
-            "smc_model_free_rms_error_nominal": _floats(nominal_mf),
-            "smc_model_free_ratio": _floats(ratio_mf), "max_ratio": 2.0}))
+            "twin": tw, "twin_rms_error_after": _floats(after_mf),
+            "twin_rms_error_nominal": _floats(nominal_mf),
+            "twin_ratio": _floats(ratio_mf), "max_ratio": 2.0}))
     return claims
 
 
@@ -533,7 +544,7 @@ def claim_failure_sentence(c: dict[str, Any]) -> str:
                 f"threshold.")
     if cid == "C2":
         return (f"{who} does not improve on the model-free SMC here: its final-cycle RMS "
-                f"error is {num(m['ratio'])} times the model-free SMC's.")
+                f"error is {num(m['ratio'])} times its model-free twin's ({m['twin']}).")
     if cid == "C3":
         return f"{who} uses a model: {claim_numbers(m)}."
     if cid == "C4":
@@ -548,7 +559,7 @@ def claim_failure_sentence(c: dict[str, Any]) -> str:
                 f"{num(m['slope1_increment_outside'])} / "
                 f"{num(m['slope1_increment_inside'])} 1/s (expected - / +).")
     if cid == "C6":
-        r, r_mf = m["ratio"], m["smc_model_free_ratio"]
+        r, r_mf = m["ratio"], m["twin_ratio"]
         within = all(x is not None and x <= m["max_ratio"] for x in r)
         less = all(a is not None and b is not None and a < b for a, b in zip(r, r_mf,
                                                                              strict=True))
@@ -556,10 +567,11 @@ def claim_failure_sentence(c: dict[str, Any]) -> str:
         if not within:
             why.append(f"the error grows beyond {num(m['max_ratio'])}x")
         if not less:
-            why.append("it does not degrade less than the model-free SMC on every joint")
+            why.append(f"it does not degrade less than its model-free twin ({m['twin']}) "
+                       "on every joint")
         reason = " and ".join(why) or "a run failed"
         return (f"{who} is not shown robust to the payload ({reason}): RMS error with "
-                f"payload / nominal = {num(r)} against the model-free SMC's {num(r_mf)}.")
+                f"payload / nominal = {num(r)} against the twin's {num(r_mf)}.")
     return f"{who} fails {cid}: {claim_numbers(m)}."
 
 
