@@ -299,6 +299,11 @@ def export_c(controller: Any, out_dir: str | os.PathLike, *, seed: int | None = 
         this controller's.
     """
     header, source, _ = render(controller, seed=seed, state=state)
+    return write_export(out_dir, header, source)
+
+
+def write_export(out_dir: str | os.PathLike, header: str, source: str) -> tuple[Path, Path]:
+    """Write a rendered export (:func:`render`) into ``out_dir``, atomically."""
     out = Path(out_dir)
     return (atomic_write_text(out / HEADER_NAME, header),
             atomic_write_text(out / SOURCE_NAME, source))
@@ -443,7 +448,5 @@ def load_compiled(controller: Any, work_dir: str | os.PathLike, *, seed: int | N
     """
     find_compiler(cc)
     header, source, info = render(controller, seed=seed, state=state)
-    work = Path(work_dir)
-    atomic_write_text(work / HEADER_NAME, header)
-    c_path = atomic_write_text(work / SOURCE_NAME, source)
-    return CompiledController(compile_shared(c_path, work, cc=cc), info)
+    _, c_path = write_export(work_dir, header, source)
+    return CompiledController(compile_shared(c_path, work_dir, cc=cc), info)
