@@ -22,6 +22,7 @@ COMMANDS = [
     "nsmc.experiments.open_points",
     "nsmc.experiments.sweep",
     "nsmc.experiments.table",
+    "nsmc.deploy.export_cli",
 ]
 
 
