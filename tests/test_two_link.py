@@ -354,3 +354,88 @@ def test_invalid_payload_raises_config_error():
     with pytest.raises(ConfigError) as exc:
         arm.with_payload(1.0).params.with_payload(-1.5)
     assert exc.value.field == "payload"
+
+
+# --- the off-axis centre of mass (p4) and gravity in the arm's plane --------------------
+def _vertical(**changes) -> TwoLinkArm:
+    """An arm with every optional term: p4, gravity along an oblique in-plane direction,
+    friction (Karnopp unless changed)."""
+    params = TwoLinkArmParams.from_physical(
+        Link(1.7, 0.4, 0.15, 0.03, com_angle=0.2), Link(0.9, 0.3, 0.12, 0.01, com_angle=-0.5),
+        gravity=(3.0, -9.0), viscous=(0.4, 0.1), coulomb=(0.5, 0.2))
+    return TwoLinkArm(params).with_params(**changes)
+
+
+def test_defaults_leave_the_new_terms_off():
+    arm = TwoLinkArm.paper()
+    assert arm.params.p4 == 0.0 and not arm.params.has_gravity
+    np.testing.assert_array_equal(arm.gravity([0.3, -1.0]), [0.0, 0.0])
+    # the flag that skips them in the kernels
+    assert arm.p[13] == 0.0 and _vertical().p[13] == 1.0
+
+
+def test_mass_matrix_with_p4_is_positive_definite_and_its_det_is_closed_form():
+    arm = _vertical()
+    pr = arm.params
+    for q2 in np.linspace(-np.pi, np.pi, 721):
+        M = arm.mass_matrix([0.0, q2])
+        det = pr.p2 * (pr.p1 - pr.p2) - (pr.p3 * np.cos(q2) + pr.p4 * np.sin(q2)) ** 2
+        assert np.linalg.det(M) == pytest.approx(det, rel=1e-12)
+        assert np.linalg.eigvalsh(M)[0] > 0
+
+
+def test_mdot_minus_2c_is_skew_symmetric_with_p4():
+    arm = _vertical()
+    rng = np.random.default_rng(RNG_SEED + 40)
+    eps = 1e-5
+    for _ in range(100):
+        q, dq = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-5.0, 5.0, 2)
+        Mdot = (arm.mass_matrix(q + eps * dq) - arm.mass_matrix(q - eps * dq)) / (2 * eps)
+        N = Mdot - 2.0 * arm.coriolis(q, dq)
+        assert np.abs(N + N.T).max() < 1e-8 * (1 + np.abs(N).max())
+
+
+@pytest.mark.parametrize("model", ["smooth", "karnopp"])
+def test_gravity_arm_kernels_agree(model):
+    """bias = C q' + f + g; inverse and forward dynamics invert each other; the compiled
+    RK4 equals the generic one; the conformance checks pass."""
+    arm = _vertical(friction_model=model)
+    check_plant(arm)
+    rng = np.random.default_rng(RNG_SEED + 41)
+    for _ in range(100):
+        q, dq = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-3, 3, 2)
+        dq = np.where(np.abs(dq) < 0.1, 0.1, dq)  # clear of the stiction band
+        np.testing.assert_allclose(
+            arm.bias(q, dq), arm.coriolis(q, dq) @ dq + arm.friction(dq) + arm.gravity(q),
+            rtol=1e-13, atol=1e-13)
+        ddq = rng.uniform(-20, 20, 2)
+        tau = arm.inverse_dynamics(q, dq, ddq)
+        np.testing.assert_allclose(arm.forward_dynamics(q, dq, tau), ddq, rtol=1e-12,
+                                   atol=1e-10)
+        qa, dqa = arm.advance(q, dq, tau, 1e-3)
+        qb, dqb = rk4_step(arm, q, dq, tau, 1e-3)
+        np.testing.assert_allclose(qa, qb, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(dqa, dqb, rtol=1e-13, atol=1e-13)
+
+
+def test_stiction_holds_a_joint_against_gravity_below_breakaway():
+    """The Karnopp band opposes the net torque, gravity included: at rest, with tau
+    balancing gravity up to less than F_c, the joint stays at rest."""
+    arm = _vertical(coulomb=(2.0, 1.0))
+    q = np.array([0.4, -0.8])
+    off = np.array([1.5, 0.7])  # below the breakaway levels (2.0, 1.0)
+    ddq = arm.forward_dynamics(q, np.zeros(2), arm.gravity(q) + off)
+    np.testing.assert_allclose(ddq, 0.0, atol=1e-12)
+    moving = arm.forward_dynamics(q, np.zeros(2), arm.gravity(q) + 2 * off)
+    assert np.all(np.abs(moving) > 0.1)
+
+
+def test_from_physical_with_com_angle():
+    l1, m2, lc2, d2 = 0.4, 0.9, 0.12, -0.5
+    pr = _vertical().params
+    assert pr.p3 == pytest.approx(m2 * l1 * lc2 * np.cos(d2), rel=1e-15)
+    assert pr.p4 == pytest.approx(-m2 * l1 * lc2 * np.sin(d2), rel=1e-15)
+    assert pr.mass_moment2 == pytest.approx((m2 * lc2 * np.cos(d2), m2 * lc2 * np.sin(d2)))
+    # on-axis centres of mass: p3 and p4 exactly as before the angle existed
+    flat = TwoLinkArmParams.from_physical(Link(1.0, 0.4, 0.2, 0.01), Link(0.5, 0.3, 0.1, 0.01))
+    assert flat.p3 == 0.5 * 0.4 * 0.1 and flat.p4 == 0.0 and not flat.has_gravity
