@@ -280,7 +280,7 @@ def test_table_dict_round_trip(tmp_path):
         (lambda: TableReference([0.0, 1.0], [1.0, np.nan]), "reference.table.q"),
         (lambda: TableReference([0.0, 1.0], [1.0, 2.0], periodic=True), "reference.table"),
         (lambda: reference_from_dict({"kind": "spiral"}), "reference.kind"),
-        (lambda: reference_from_dict({"kind": "quintic"}), "reference"),
+        (lambda: reference_from_dict({"kind": "quintic"}), "reference.waypoints"),
     ],
 )
 def test_bad_references_raise_config_error(make, field):

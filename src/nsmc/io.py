@@ -86,3 +86,31 @@ def write_json(path: str | os.PathLike, doc: Any, indent: int | None = 2) -> Pat
     """Write ``to_jsonable(doc)`` as strict JSON to ``path`` atomically; returns the path."""
     return atomic_write_text(path, json.dumps(to_jsonable(doc), indent=indent,
                                               allow_nan=False) + "\n")
+
+
+@contextmanager
+def read_npz(path: str | os.PathLike, what: str) -> Iterator[Any]:
+    """Open an ``.npz`` written by nsmc (``what`` names the writer, e.g.
+    ``"SimulationResult.save"``) without ever unpickling: a file that is not such an
+    archive, or lacks an entry read in the block, is a ConfigError naming the path
+    (never numpy's hint to load it unsafely)."""
+    from .errors import ConfigError
+
+    allowed = f"an .npz file written by {what}"
+    try:
+        z = np.load(path, allow_pickle=False)
+    except ValueError:  # not a zip archive: numpy took it for a pickle
+        raise ConfigError("path", os.fspath(path), f"{allowed} (this is not an .npz "
+                                                   "archive)") from None
+    with z:
+        try:
+            yield z
+        except ConfigError:
+            raise
+        except KeyError as exc:  # an entry nsmc writes is missing
+            raise ConfigError("path", os.fspath(path),
+                              f"{allowed} ({exc.args[0] if exc.args else exc})") from None
+        except ValueError as exc:  # an object array (numpy's message suggests unpickling)
+            why = ("it holds pickled objects, which nsmc never loads" if "pickle" in str(exc)
+                   else " ".join(str(exc).split())[:80])
+            raise ConfigError("path", os.fspath(path), f"{allowed} ({why})") from None

@@ -263,28 +263,47 @@ class TableReference:
 
     @classmethod
     def from_csv(cls, path: str | Path, periodic: bool = False) -> TableReference:
-        """Read a CSV whose columns are t, q_1, ..., q_m (a header row is allowed)."""
+        """Read a UTF-8 CSV whose columns are t, q_1, ..., q_m: at most one header row,
+        then numbers only (``#`` lines are comments)."""
         rows: list[list[float]] = []
+        header: int | None = None
         try:
-            with open(path, newline="") as fh:
-                for row in csv.reader(fh):
+            with open(path, newline="", encoding="utf-8") as fh:
+                reader = csv.reader(fh)
+                for row in reader:
                     if not row or row[0].strip().startswith("#"):
                         continue
                     try:
                         rows.append([float(x) for x in row])
                     except ValueError:
-                        if rows:
-                            raise ConfigError("reference.csv", row,
-                                              "numbers only after the header") from None
+                        if rows or header is not None:
+                            what = "a second header row" if not rows else "a row of text"
+                            raise ConfigError(
+                                "reference.csv", str(path),
+                                f"one header row at most, then rows of numbers t, q_1, ..., "
+                                f"q_m (line {reader.line_num} is {what}: "
+                                f"{_clip(','.join(row))})") from None
+                        header = reader.line_num
+        except UnicodeDecodeError:
+            raise ConfigError("reference.csv", str(path), "a UTF-8 text CSV file (this one "
+                                                          "is not text)") from None
+        except csv.Error as exc:  # NUL bytes, a broken quote
+            raise ConfigError("reference.csv", str(path), f"a CSV text file ({exc})") from None
         except OSError as exc:
-            raise ConfigError("reference.csv", str(path), f"a readable CSV file ({exc})") from None
-        if not rows:
-            raise ConfigError("reference.csv", str(path), "a CSV with rows t, q_1, ..., q_m")
-        if len({len(r) for r in rows}) != 1:
             raise ConfigError("reference.csv", str(path),
-                              "the same number of columns (t, q_1, ..., q_m) on every row")
+                              f"a readable CSV file ({exc.strerror or exc})") from None
+        if len(rows) < 2:
+            raise ConfigError("reference.csv", str(path),
+                              f"at least 2 rows of numbers t, q_1, ..., q_m (found {len(rows)})")
+        if len({len(r) for r in rows}) != 1 or len(rows[0]) < 2:
+            raise ConfigError("reference.csv", str(path),
+                              "the same number (>= 2) of columns t, q_1, ..., q_m on every row")
         a = np.asarray(rows)
-        return cls(a[:, 0], a[:, 1:], periodic=periodic)
+        try:
+            return cls(a[:, 0], a[:, 1:], periodic=periodic)
+        except ConfigError as exc:  # the table's check, told of the file
+            raise ConfigError("reference.csv", str(path), f"{exc.allowed} ({exc.field})") \
+                from None
 
     @property
     def period(self) -> float:
@@ -328,8 +347,22 @@ REFERENCE_KEYS: dict[str, tuple[str, ...]] = {
 }
 
 
-def reference_from_dict(d: dict) -> Reference:
+def _clip(text: str, n: int = 40) -> str:
+    """``text`` shortened to ``n`` characters for a one-line message."""
+    text = " ".join(text.split())
+    return repr(text if len(text) <= n else text[:n - 3] + "...")
+
+
+def reference_from_dict(d: dict, n_joints: int | None = None) -> Reference:
     """Build a reference from its ``to_dict`` form (used by results and configs).
+
+    Parameters
+    ----------
+    d : dict
+        ``kind`` and that kind's fields.
+    n_joints : int, optional
+        The plant's joint count: a field of another length is named as the wrong one
+        (e.g. ``reference.amplitude``), instead of the reference as a whole.
 
     Raises
     ------
@@ -345,6 +378,23 @@ def reference_from_dict(d: dict) -> Reference:
         if k not in REFERENCE_KEYS[kind]:
             raise ConfigError(f"reference.{k}", v, f"a key of a {kind!r} reference: "
                                                    f"{', '.join(REFERENCE_KEYS[kind]) or 'none'}")
+    if kind == "sinusoid" and n_joints is not None:
+        for k in REFERENCE_KEYS["sinusoid"]:  # amplitude first: it sets the joint count
+            v = args.get(k)
+            if isinstance(v, list | tuple) and v and len(v) != n_joints:
+                raise ConfigError(f"reference.{k}", v,
+                                  f"{n_joints} values (one per joint of the plant)")
+    ref = _reference_of_kind(kind, args, d)
+    if n_joints is not None and int(ref.n_joints) != n_joints:
+        field = {"quintic": "waypoints", "table": "csv" if "csv" in args else "q"}.get(kind,
+                                                                                       "kind")
+        raise ConfigError(f"reference.{field}", d.get(field, kind),
+                          f"a reference for the plant's {n_joints} joints (this one has "
+                          f"{ref.n_joints})")
+    return ref
+
+
+def _reference_of_kind(kind: str, args: dict, d: dict) -> Reference:
     try:
         if kind == "quintic":
             return QuinticPointToPoint(waypoints=args["waypoints"],
@@ -366,5 +416,8 @@ def reference_from_dict(d: dict) -> Reference:
         return paper_reference()
     except ConfigError:
         raise
-    except (KeyError, TypeError, ValueError) as exc:
+    except KeyError as exc:  # a required field missing
+        raise ConfigError(f"reference.{exc.args[0]}", None,
+                          f"a value: kind {kind!r} needs it") from None
+    except (TypeError, ValueError) as exc:
         raise ConfigError("reference", d, f"complete fields for kind {kind!r} ({exc})") from None

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, real_array
-from ..io import atomic_path, to_jsonable
+from ..io import atomic_path, read_npz, to_jsonable
 from ..plants.base import DynamicsModel, InPlaceDynamics, VariantPlant  # protocols only
 from .layout import StateLayout
 
@@ -339,7 +339,7 @@ class Controller(ABC):
 
     def load_state(self, path: str | os.PathLike) -> None:
         """Warm start: load learned state saved by :meth:`save_state`."""
-        with np.load(path, allow_pickle=False) as z:
+        with read_npz(path, "Controller.save_state") as z:
             meta = json.loads(str(z["__meta__"]))
             if meta["controller"] != type(self).__name__:
                 raise ValueError(f"{path} holds a {meta['controller']} state, "

@@ -41,10 +41,11 @@ field (e.g. ``controller.mu``), the value and what is allowed.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import math
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -247,7 +248,8 @@ def _pinocchio(cfg: dict[str, Any], base: Path) -> Any:
     if not (isinstance(dirs, list) and all(isinstance(d, str) for d in dirs)):
         raise ConfigError("plant.package_dirs", dirs, "a list of folder paths")
     _no_extra(cfg, "plant", ["urdf", "package_dirs"])
-    return PinocchioPlant.from_urdf(str(path), package_dirs=[str(base / d) for d in dirs])
+    with _plant_field("urdf", "plant.urdf"):
+        return PinocchioPlant.from_urdf(str(path), package_dirs=[str(base / d) for d in dirs])
 
 
 @register_plant_kind("mujoco")
@@ -257,7 +259,20 @@ def _mujoco(cfg: dict[str, Any], base: Path) -> Any:
 
     path = _model_file(cfg, "xml", base)
     _no_extra(cfg, "plant", ["xml"])
-    return MujocoPlant.from_xml(str(path))
+    with _plant_field("mjcf", "plant.xml"):
+        return MujocoPlant.from_xml(str(path))
+
+
+@contextlib.contextmanager
+def _plant_field(field: str, key: str) -> Iterator[None]:
+    """A plant constructor's ConfigError about ``field`` (its argument) named by the
+    config key ``key``."""
+    try:
+        yield
+    except ConfigError as exc:
+        if exc.field != field:
+            raise
+        raise ConfigError(key, exc.value, exc.allowed) from None
 
 
 def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = None) -> Any:
@@ -340,7 +355,7 @@ def _disturbance(cfg: dict[str, Any], m: int) -> _Disturbance | None:
 def _changed_plant(cfg: dict[str, Any], plant: Any) -> tuple[float | None, Any]:
     if not cfg:
         return None, None
-    cfg = dict(cfg)
+    given, cfg = dict(cfg), dict(cfg)
     t = _number(cfg, "time", None, "change", "a time in s")
     if t is None:
         raise ConfigError("change.time", None, "a time in s")
@@ -348,8 +363,8 @@ def _changed_plant(cfg: dict[str, Any], plant: Any) -> tuple[float | None, Any]:
     fscale = _number(cfg, "friction_scale", 1.0, "change", "a factor >= 0", lambda v: v >= 0)
     _no_extra(cfg, "change", ["time", "payload", "friction_scale"])
     if not isinstance(plant, VariantPlant):
-        raise ConfigError("change", cfg,
-                          f"a plant that supports changes (not {type(plant).__name__})")
+        raise ConfigError("change", given, f"a plant that supports mid-run changes of payload "
+                          f"and friction ({type(plant).__name__} does not)")
     try:
         return t, plant.changed(payload=payload, friction_scale=fscale)
     except ConfigError as exc:  # the plant names the field without its section
@@ -400,7 +415,7 @@ def scenario_from_dict(cfg: dict[str, Any], base: Path = Path("."),
     ref_cfg = dict(cfg.get("reference", {"kind": "paper"}))
     if isinstance(ref_cfg.get("csv"), str) and not Path(ref_cfg["csv"]).is_absolute():
         ref_cfg["csv"] = str(base / ref_cfg["csv"])
-    reference = reference_from_dict(ref_cfg)
+    reference = reference_from_dict(ref_cfg, n_joints=m)
     if int(reference.n_joints) != m:
         raise ConfigError("reference", ref_cfg, f"a reference for {m} joints")
     controller = _controller(cfg.get("controller", {}), plant, options.Ts, reference)

@@ -222,8 +222,9 @@ class MujocoPlant:
             raise ConfigError("mjcf", path, "an existing MJCF file")
         try:
             model = mj.MjModel.from_xml_path(path)
-        except ValueError as exc:
-            raise ConfigError("mjcf", path, f"a model MuJoCo can compile ({exc})") from exc
+        except ValueError as exc:  # MuJoCo's message spans lines: one line here
+            detail = " ".join(str(exc).split())
+            raise ConfigError("mjcf", path, f"a model MuJoCo can compile ({detail})") from None
         kwargs.setdefault("source", os.path.abspath(path))
         return cls(model, **kwargs)
 

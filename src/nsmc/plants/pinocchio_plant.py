@@ -23,8 +23,11 @@ when a plant is built.
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Sequence
+import sys
+import tempfile
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -33,6 +36,42 @@ from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
 from .base import FloatArray, PlantBase, joint_vector, point3
+
+
+class _Captured:
+    text = ""
+
+
+@contextlib.contextmanager
+def _stderr_captured() -> Iterator[_Captured]:
+    """Collect what C++ code writes to file descriptor 2 inside the block (urdfdom
+    prints parse errors there, around Python's own error): ``.text`` after it."""
+    captured = _Captured()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 2)
+            try:
+                yield captured
+            finally:
+                os.dup2(saved, 2)
+                tmp.seek(0)
+                captured.text = tmp.read().decode("utf-8", "replace")
+    finally:
+        os.close(saved)
+
+
+def _first_line(text: str, drop: str = "") -> str:
+    """The first non-empty line of ``text`` without the prefix ``drop``, its runs of
+    white space single."""
+    for line in text.splitlines():
+        line = line.strip()
+        if drop and line.startswith(drop):
+            line = line[len(drop):]
+        if line.strip():
+            return " ".join(line.split())
+    return ""
 
 
 @njit(cache=True)
@@ -234,10 +273,19 @@ class PinocchioPlant(PlantBase):
         path = os.fspath(path)
         if not os.path.isfile(path):
             raise ConfigError("urdf", path, "an existing URDF file")
-        try:
-            model = pin.buildModelFromUrdf(path)
-        except (RuntimeError, ValueError) as exc:
-            raise ConfigError("urdf", path, f"a URDF Pinocchio can parse ({exc})") from exc
+        with _stderr_captured() as chatter:
+            try:
+                model = pin.buildModelFromUrdf(path)
+            except (RuntimeError, ValueError) as exc:
+                failure: BaseException | None = exc
+            else:
+                failure = None
+        if failure is not None:
+            # urdfdom's own report of the XML error (written to fd 2), else Pinocchio's
+            detail = _first_line(chatter.text, drop="Error:") or _first_line(str(failure))
+            raise ConfigError("urdf", path, f"a URDF Pinocchio can parse ({detail})") from None
+        if chatter.text:  # warnings of a model that parsed: passed on as they were
+            sys.stderr.write(chatter.text)
         plant = cls(model, **kwargs)
         plant.source = os.path.abspath(path)
         plant._package_dirs = [os.fspath(p) for p in (package_dirs or [])]

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io import atomic_path
+from ..io import atomic_path, read_npz
 
 
 class SimulationError(RuntimeError):
@@ -161,7 +161,7 @@ class SimulationResult:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> SimulationResult:
-        with np.load(path, allow_pickle=False) as z:
+        with read_npz(path, "SimulationResult.save") as z:
             meta = json.loads(str(z["__meta__"]))
             arrays = {f: z[f] for f in ARRAY_FIELDS}
             diag = {k: z[f"diag__{k}"] for k in meta["diagnostics"]}

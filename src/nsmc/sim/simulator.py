@@ -21,6 +21,7 @@ whenever it applies.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any, cast
 
@@ -184,6 +185,13 @@ def _initial_state(reference: Any, t0: float, q0: Any, dq0: Any, initial_error: 
     dq = dqd0[0].copy() if dq0 is None else np.asarray(dq0, float).copy()
     if q.shape != (m,) or dq.shape != (m,):
         raise ConfigError("q0/dq0", (q0, dq0), f"vectors of {m} joint values")
+    # a non-finite initial state is the caller's, not a controller's, fault
+    if not np.all(np.isfinite(q)):
+        raise ConfigError("q0" if q0 is not None else "reference", q.tolist(),
+                          "finite initial joint positions (rad)")
+    if not np.all(np.isfinite(dq)):
+        raise ConfigError("dq0" if dq0 is not None else "reference", dq.tolist(),
+                          "finite initial joint velocities (rad/s)")
     if initial_error is not None:
         e0 = np.asarray(initial_error, float)
         if e0.shape not in ((), (m,)) or not np.all(np.isfinite(e0)):
@@ -246,6 +254,12 @@ def simulate(
     opts = options if options is not None else SimOptions()
     if engine not in ENGINES:
         raise ConfigError("engine", engine, f"one of {ENGINES}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)
+                             or seed < 0):
+        raise ConfigError("seed", seed, "an integer >= 0, or None")
+    if isinstance(t0, bool) or not isinstance(t0, int | float | np.number) or \
+            not math.isfinite(t0):
+        raise ConfigError("t0", t0, "a finite time (s)")
     m = int(plant.n_joints)
     if int(controller.n_joints) != m:
         raise ConfigError("controller.n_joints", controller.n_joints,
