@@ -158,6 +158,41 @@ NSMC_OPTIONS = {
 }
 
 
+MODEL_BASED = ("smc", "computed_torque", "terminal_smc", "super_twisting_model",
+               "adaptive_smc_model", "slotine_li")
+
+
+def _two_link_arms() -> dict[str, Any]:
+    from nsmc.plants.arms import arms
+
+    return {name: a for name, a in arms().items() if name not in ("ur5", "panda")}
+
+
+@needs_cc
+@pytest.mark.parametrize("arm_name", list(_two_link_arms()))
+def test_nominal_model_terms_parity(arm_name, tmp_path):
+    """The model-based laws on every standard two-link arm (the off-axis COM term p4 and
+    gravity included); a law that then steps in Python (Slotine-Li with the arm's
+    structure model) is refused."""
+    a = _two_link_arms()[arm_name]
+    plant = a.make_plant()
+    rng = np.random.default_rng(2)
+    for kind in MODEL_BASED:
+        c = build_controller(kind, plant, a.Ts, reference=a.make_reference()).reset(0)
+        if type(c).step is not Controller.step:
+            with pytest.raises(ConfigError, match="compiled step"):
+                render(c)
+            continue
+        compiled = load_compiled(c, tmp_path)
+        tau_c = np.zeros(2)
+        for _ in range(200):
+            q, dq, qd, dqd, ddqd = (rng.uniform(-2.0, 2.0, 2) for _ in range(5))
+            tau = c.step(0.0, q, dq, qd, dqd, ddqd)
+            compiled.step(0.0, q, dq, qd, dqd, ddqd, tau_c)
+            assert rel_err(tau_c, tau) <= TOL, kind
+        assert rel_err(compiled.state[:c.state_.size], c.state_) <= TOL, kind
+
+
 @needs_cc
 @pytest.mark.parametrize("options", list(NSMC_OPTIONS.values()), ids=list(NSMC_OPTIONS))
 def test_nsmc_options_parity(options, tmp_path):

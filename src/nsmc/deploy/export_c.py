@@ -47,7 +47,7 @@ from ..controllers.base import n_diag
 from ..controllers.registry import spec_of
 from ..errors import ConfigError
 from ..io import atomic_path, atomic_write_text, to_jsonable
-from ..plants.two_link import FRICTION_MODELS, N_ARM_PARAMS, TwoLinkArm
+from ..plants.two_link import FRICTION_MODELS, TwoLinkArm
 from .c_ports import C_PORTS
 
 TEMPLATES = Path(__file__).parent / "c"
@@ -103,8 +103,10 @@ def _load_state(c: Controller, state: Any) -> None:
             raise ConfigError("state", where, "an existing learned state file (.npz, "
                                               "Controller.save_state)")
         c.load_state(path)
-    except ConfigError:
-        raise
+    except ConfigError as exc:
+        if exc.field == "state":
+            raise
+        raise ConfigError("state", where, exc.allowed) from None  # named as the option
     except (ValueError, KeyError, OSError) as exc:  # another controller, shape, not npz
         raise ConfigError("state", where, f"a learned state of this controller "
                                           f"({type(c).__name__}): {exc}") from None
@@ -112,7 +114,7 @@ def _load_state(c: Controller, state: Any) -> None:
 
 def _arm_vector(c: Controller) -> np.ndarray:
     """The nominal model's flat parameter vector, if it is the closed form the C port
-    implements (ConfigError otherwise)."""
+    (c/arm.c.in) implements, slot for slot (ConfigError otherwise)."""
     nominal = getattr(c, "nominal", None)
     if not isinstance(nominal, TwoLinkArm):
         raise ConfigError(f"{c.name}.nominal", type(nominal).__name__,
@@ -121,14 +123,14 @@ def _arm_vector(c: Controller) -> np.ndarray:
     pr = nominal.params
     known = np.array([pr.p1, pr.p2, pr.p3, *pr.viscous, *pr.coulomb,
                       FRICTION_MODELS.index(pr.friction_model), pr.stiction_velocity,
-                      pr.smooth_velocity, *pr.tau_max], dtype=float)
+                      pr.smooth_velocity, *pr.tau_max, pr.p4, float(pr.has_gravity),
+                      *pr.gravity_coefficients()], dtype=float)
     p = np.asarray(nominal.p, dtype=float)
     n = known.size
-    if N_ARM_PARAMS < n or p.size < n or not np.array_equal(p[:n], known) \
-            or np.any(p[n:] != 0.0):
+    if p.size < n or not np.array_equal(p[:n], known) or np.any(p[n:] != 0.0):
         raise ConfigError(f"{c.name}.nominal", repr(nominal),
-                          "a two-link arm whose terms the C port implements (inertia, "
-                          "viscous and Coulomb friction; no further terms)")
+                          "a two-link arm whose terms the C port implements (inertia with "
+                          "p4, viscous and Coulomb friction, gravity; no further terms)")
     return p
 
 
