@@ -23,6 +23,8 @@ COMMANDS = [
     "nsmc.experiments.sweep",
     "nsmc.experiments.table",
     "nsmc.deploy.export_cli",
+    "nsmc.deploy.robot_sim",
+    "nsmc.deploy.serve",
 ]
 
 
