@@ -26,6 +26,7 @@ from nsmc.experiments.paper import (
     CONTROLLERS,
     DEFAULT_DURATION,
     QUICK_DURATION,
+    TWINS,
     PaperScenario,
     adaptation_increments,
     evaluate_claims,
@@ -92,7 +93,7 @@ def test_controllers_by_name():
     sc = PaperScenario(duration=8.0, nominal_scale=1.3)
     kinds = {"pd": PD, "computed_torque": ComputedTorque, "smc_sign": SMC, "smc_sat": SMC,
              "smc_sigmoid": SMC, "smc_model_free": NSMC, "nsmc": NSMC,
-             "nsmc_recommended": NSMC}
+             "nsmc_recommended": NSMC, "nsmc_recommended_model_free": NSMC}
     assert set(kinds) == set(CONTROLLERS)
     plant = sc.plant()
     for name, cls in kinds.items():
@@ -105,8 +106,12 @@ def test_controllers_by_name():
             assert nominal.params.viscous[1] == pytest.approx(1.3 * plant.params.viscous[1])
     for sw in ("sign", "sat", "sigmoid"):
         assert sc.controller(f"smc_{sw}").get_params()["switching"] == sw
-    mf = sc.controller("smc_model_free").get_params()
-    assert not (mf["use_nn1"] or mf["learn_nn1"] or mf["adapt_nn2"])
+    for twin, of in (("smc_model_free", "nsmc"),
+                     ("nsmc_recommended_model_free", "nsmc_recommended")):
+        mf, c = sc.controller(twin).get_params(), sc.controller(of).get_params()
+        assert not (mf["use_nn1"] or mf["learn_nn1"] or mf["adapt_nn2"])
+        for k in ("G_init", "K_init", "G_min", "G_max", "K_min", "K_max"):  # the exact twin
+            np.testing.assert_array_equal(np.asarray(mf[k]), np.asarray(c[k]), err_msg=k)
     with pytest.raises(ConfigError, match="nsmc_recommended"):
         sc.controller("nsmc_fast")
 
@@ -248,10 +253,12 @@ def test_claim_verdicts_from_the_saved_runs(reproduced):
             same(m["ratio"], ci / ci_sign)
             assert c["holds"] is bool(np.all(ci / ci_sign <= 0.01)), c
         elif cid == "C2":  # rms error below the model-free SMC's; target ratio <= 0.2
-            e, e_mf = _rms_e(r, final), _rms_e(runs["smc_model_free"], final)
+            tw = TWINS[v]
+            assert m["twin"] == tw
+            e, e_mf = _rms_e(r, final), _rms_e(runs[tw], final)
             np.testing.assert_allclose(mt.rms_error(r, final), e, rtol=1e-14)
             same(m["rms_error"], mt.rms_error(r, final))
-            same(m["smc_model_free_rms_error"], mt.rms_error(runs["smc_model_free"], final))
+            same(m["twin_rms_error"], mt.rms_error(runs[tw], final))
             np.testing.assert_allclose(m["ratio"], e / e_mf, rtol=1e-13)
             assert c["holds"] is bool(np.all(e / e_mf < 1.0)), c
             assert c["meets_target"] is bool(np.all(e / e_mf <= 0.2)), c
@@ -289,16 +296,14 @@ def test_claim_verdicts_from_the_saved_runs(reproduced):
                                       and mine["slope1_increment_inside"] > 0), c
         elif cid == "C6":  # payload: after/nominal <= 2 and below the model-free SMC's
             ratio = _rms_e(runs[f"{v}_payload"], after) / _rms_e(r, after)
-            ratio_mf = (_rms_e(runs["smc_model_free_payload"], after)
-                        / _rms_e(runs["smc_model_free"], after))
+            tw = TWINS[v]
+            ratio_mf = (_rms_e(runs[f"{tw}_payload"], after) / _rms_e(runs[tw], after))
             same(m["rms_error_after"], mt.rms_error(runs[f"{v}_payload"], after))
             same(m["rms_error_nominal"], mt.rms_error(r, after))
-            same(m["smc_model_free_rms_error_after"],
-                 mt.rms_error(runs["smc_model_free_payload"], after))
-            same(m["smc_model_free_rms_error_nominal"], mt.rms_error(runs["smc_model_free"],
-                                                                     after))
+            same(m["twin_rms_error_after"], mt.rms_error(runs[f"{tw}_payload"], after))
+            same(m["twin_rms_error_nominal"], mt.rms_error(runs[tw], after))
             np.testing.assert_allclose(m["ratio"], ratio, rtol=1e-13)
-            np.testing.assert_allclose(m["smc_model_free_ratio"], ratio_mf, rtol=1e-13)
+            np.testing.assert_allclose(m["twin_ratio"], ratio_mf, rtol=1e-13)
             assert m["window_after"] == list(after)
             assert c["holds"] is bool(np.all(ratio <= 2.0) and np.all(ratio < ratio_mf)), c
         checked.add((cid, v))
@@ -362,7 +367,7 @@ def test_c6_thresholds_on_scaled_runs(runs, alpha, beta, holds):
     per = {"nsmc": paper.controller_metrics(nominal["nsmc"], QUICK, "nsmc")}
     c6 = _claim_of("C6", results, payload, per)
     np.testing.assert_allclose(c6["measured"]["ratio"], [alpha, alpha], rtol=1e-12)
-    np.testing.assert_allclose(c6["measured"]["smc_model_free_ratio"], [beta, beta],
+    np.testing.assert_allclose(c6["measured"]["twin_ratio"], [beta, beta],
                                rtol=1e-12)
     assert c6["holds"] is holds
 

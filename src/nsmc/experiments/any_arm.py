@@ -1,0 +1,198 @@
+"""``nsmc any-arm``: the recommended NSMC on every standard arm, without tuning, against
+its exact model-free twin.
+
+For each arm of :mod:`nsmc.plants.arms` the controller is ``NSMC.recommended(plant,
+reference)`` (the one sizing rule, from the torque limits and the reference) and the
+twin ``NSMC.model_free(plant, reference)`` (same G and K, both networks off). Each runs
+``cycles`` reference cycles at the arm's sample time from an initial error of
+``initial_error`` rad on every joint, and the table states, per arm, the measured
+figures behind each target (worst joint shown):
+
+- final-cycle RMS error / the twin's, every joint (target <= 0.2);
+- worst cycle after the 3rd / the final cycle's RMS (target <= 3);
+- saturated samples in any cycle after the 3rd (target <= 1 %);
+- chattering index in each cycle after the 3rd / the twin's in the same cycle
+  (target <= 2);
+- divergence over ``seeds`` runs with seeded initial errors of up to ``max_error`` rad
+  (target: none);
+
+with the transient beside them (the first cycle's RMS error and the cycles until every
+joint is within 2x of its final cycle). ``--doc FILE`` rewrites the table between the
+markers ``<!-- any-arm:begin -->`` and ``<!-- any-arm:end -->`` of FILE.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import metrics as mt
+from ..controllers import NSMC
+from ..errors import ConfigError
+from ..io import atomic_write_text
+from ..plants.arms import ArmPreset, arm, arms
+from ..report import num
+from ..sim import SimOptions, simulate
+
+TARGETS = {"final_vs_twin": 0.2, "worst_vs_final": 3.0, "saturation": 0.01,
+           "chattering_vs_twin": 2.0}
+#: cycles whose worst case the targets bound: those after the 3rd
+SKIP = 3
+BEGIN, END = "<!-- any-arm:begin -->", "<!-- any-arm:end -->"
+
+
+def _cycles(r: Any, period: float, fn: Any) -> np.ndarray:
+    return np.array([fn(r, w) for w in mt.cycle_windows(r, period)])
+
+
+def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 0.1,
+                 seeds: int = 10, max_error: float = 0.2, **overrides: Any) -> dict[str, Any]:
+    """The targets' figures for the recommended NSMC on one arm (JSON-ready)."""
+    plant, ref = preset.make_plant(), preset.make_reference()
+    m = int(plant.n_joints)
+    opts = SimOptions(Ts=preset.Ts)
+    duration = cycles * preset.period
+
+    def run(c: NSMC, e0: Any, seed: int = 0) -> Any:
+        return simulate(plant, c, ref, duration, options=opts, initial_error=e0, seed=seed)
+
+    nsmc = NSMC.recommended(plant, ref, Ts=preset.Ts, **overrides)
+    twin = NSMC.model_free(plant, ref, Ts=preset.Ts, **overrides)
+    e0 = [initial_error] * m
+    a, b = run(nsmc, e0), run(twin, e0)
+    out: dict[str, Any] = {"arm": preset.name, "title": preset.title, "Ts": preset.Ts,
+                           "period": preset.period, "cycles": cycles,
+                           "initial_error": initial_error, "n_joints": m,
+                           "success": bool(a.success and b.success),
+                           "message": a.message or b.message}
+    if out["success"]:
+        tau = plant.tau_max
+        rms, rms_t = _cycles(a, preset.period, mt.rms_error), _cycles(b, preset.period,
+                                                                      mt.rms_error)
+        ch, ch_t = (_cycles(a, preset.period, mt.chattering_index),
+                    _cycles(b, preset.period, mt.chattering_index))
+        sat = _cycles(a, preset.period, lambda r, w: mt.saturation_fraction(r, tau, w))
+        out.update(
+            final_rms=rms[-1], twin_final_rms=rms_t[-1], final_vs_twin=rms[-1] / rms_t[-1],
+            worst_vs_final=rms[SKIP:].max(axis=0) / rms[-1],
+            saturation=sat[SKIP:].max(axis=0),
+            chattering_vs_twin=(ch[SKIP:] / ch_t[SKIP:]).max(axis=0),
+            first_cycle_rms=rms[0], cycle_rms=rms, twin_cycle_rms=rms_t,
+            cycles_to_settle=mt.cycles_to_settle(a, preset.period))
+    # divergence: seeded initial errors of up to max_error on every joint, random signs
+    rng = np.random.default_rng(12345)
+    diverged = []
+    for k in range(seeds):
+        amp = max_error * (k + 1) / seeds
+        err = amp * rng.choice([-1.0, 1.0], size=m)
+        r = run(nsmc, err, seed=k)
+        if not r.success:
+            diverged.append({"seed": k, "initial_error": err.tolist(), "message": r.message})
+    out.update(seeds=seeds, max_error=max_error, diverged=diverged)
+    out["meets"] = _meets(out)
+    return _jsonable(out)
+
+
+def _meets(d: dict[str, Any]) -> dict[str, bool]:
+    if not d["success"]:
+        return {k: False for k in [*TARGETS, "no_divergence"]}
+    res = {k: bool(np.all(np.asarray(d[k]) <= v)) for k, v in TARGETS.items()}
+    res["no_divergence"] = not d["diverged"]
+    return res
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
+
+
+def table(rows: list[dict[str, Any]], command: str) -> str:
+    """The markdown table of :func:`evaluate_arm` rows (worst joint per cell; a cell is
+    marked when it misses its target)."""
+    def cell(d: dict[str, Any], key: str, fmt: Any = num) -> str:
+        if not d["success"]:
+            return "failed"
+        v = float(np.max(d[key]))
+        ok = d["meets"].get(key, True)
+        return fmt(v) + ("" if ok else " **x**")
+
+    head = ("| arm | joints | final RMS / twin (<= 0.2) | worst cycle > 3 / final (<= 3) | "
+            "saturated > 3 (<= 1 %) | chattering / twin > 3 (<= 2) | diverged (of seeds) | "
+            "final RMS (mrad) | 1st-cycle RMS (mrad) | cycles to settle |")
+    lines = [f"Measured by `{command}` (worst joint per cell; **x**: misses its target).",
+             "", head, "|---" * 10 + "|"]
+    for d in rows:
+        if d["success"]:
+            mrad = lambda key: " / ".join(f"{1e3 * x:.3g}" for x in d[key])  # noqa: E731
+            settle = " / ".join(str(int(x)) if x == x else "-" for x in d["cycles_to_settle"])
+            extra = [mrad("final_rms"), mrad("first_cycle_rms"), settle]
+        else:
+            extra = ["-", "-", "-"]
+        div = f"{len(d['diverged'])} of {d['seeds']} (e0 <= {num(d['max_error'])} rad)"
+        if d["diverged"]:
+            div += " **x**"
+        lines.append(" | ".join([
+            f"| `{d['arm']}`", str(d["n_joints"]), cell(d, "final_vs_twin"),
+            cell(d, "worst_vs_final"),
+            cell(d, "saturation", lambda v: f"{100 * v:.2g} %"),
+            cell(d, "chattering_vs_twin"), div, *extra]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_doc(path: Path, text: str) -> None:
+    """Replace the part of ``path`` between the any-arm markers with ``text``."""
+    doc = path.read_text(encoding="utf-8")
+    if BEGIN not in doc or END not in doc:
+        raise ConfigError("--doc", str(path), f"a file with the markers {BEGIN} and {END}")
+    a, b = doc.index(BEGIN) + len(BEGIN), doc.index(END)
+    atomic_write_text(path, doc[:a] + "\n" + text + doc[b:])
+
+
+def _main(args: argparse.Namespace) -> int:
+    names = list(arms()) if args.arms is None else [s for s in args.arms.split(",") if s]
+    presets = [arm(n) for n in names]  # ConfigError names an unknown arm
+    if args.seeds < 0:
+        raise ConfigError("--seeds", args.seeds, "an integer >= 0")
+    if args.cycles < SKIP + 1:
+        raise ConfigError("--cycles", args.cycles, f"an integer >= {SKIP + 1}")
+    out = Path(args.out)
+    rows = []
+    for p in presets:
+        t0 = time.perf_counter()
+        rows.append(evaluate_arm(p, cycles=args.cycles, seeds=args.seeds))
+        if not args.quiet:
+            print(f"nsmc any-arm: {p.name} done in {time.perf_counter() - t0:.1f} s",
+                  file=sys.stderr)
+    command = "nsmc any-arm" + (f" --arms {args.arms}" if args.arms else "") + (
+        f" --cycles {args.cycles}" if args.cycles != 10 else "") + (
+        f" --seeds {args.seeds}" if args.seeds != 10 else "")
+    text = table(rows, command)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "any_arm.json", json.dumps({"rows": rows}, indent=1))
+    atomic_write_text(out / "any_arm.md", text)
+    if args.doc:
+        write_doc(Path(args.doc), text)
+    print(text)
+    print(f"nsmc any-arm: wrote {out / 'any_arm.md'}", file=sys.stderr)
+    return 0
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("any-arm", help="the recommended NSMC on every standard arm against "
+                       "its model-free twin", description=__doc__.replace("``", ""),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--arms", default=None, help="comma-separated arm names (default: all)")
+    p.add_argument("--cycles", type=int, default=10, help="reference cycles per run "
+                   "(default %(default)s)")
+    p.add_argument("--seeds", type=int, default=10, help="runs for the divergence check "
+                   "(default %(default)s)")
+    p.add_argument("--out", default="results/any_arm", help="output folder "
+                   "(default %(default)s)")
+    p.add_argument("--doc", default=None, help="also rewrite the table in this markdown file")
+    p.add_argument("--quiet", action="store_true", help="no per-arm progress lines")
+    p.set_defaults(func=_main)
