@@ -185,7 +185,8 @@ class _PythonStep:
 
 
 class _CStep:
-    """The exported C step (no diagnostics: they stay zero and the result says so)."""
+    """The exported C step, with the export's diagnostics where it has them (else
+    zeros, and the result's capabilities say there are none)."""
 
     def __init__(self, controller: Any, seed: int, work_dir: Path) -> None:
         try:
@@ -198,9 +199,12 @@ class _CStep:
         self.compiled = export_c.load_compiled(controller, work_dir, seed=seed)
         m = int(controller.n_joints)
         self.tau = np.zeros(m)
-        self.diag = np.zeros(n_diag(m))
-        self.capabilities = {**controller.capabilities.to_dict(), "sliding_variable": False,
-                             "equivalent_control": False}
+        self.capabilities = controller.capabilities.to_dict()
+        diag = getattr(self.compiled, "diagnostics_buffer", None)
+        if diag is None:
+            diag = np.zeros(n_diag(m))
+            self.capabilities.update(sliding_variable=False, equivalent_control=False)
+        self.diag = diag
 
     def reset(self) -> None:
         self.compiled.reset()
