@@ -25,6 +25,7 @@ test-all: $(STAMP)  ## including slow studies
 bench: $(STAMP)  ## speed benchmarks (ratios against references measured in the same run)
 	$(BIN)/python benchmarks/bench.py --json results/bench.json
 	$(BIN)/python benchmarks/step_times.py --json results/step_times.json
+	$(BIN)/python benchmarks/c_step.py --json results/c_step.json
 
 bench-compare: $(STAMP)  ## this checkout against another: make bench-compare BASE=<other>/src
 	@test -n "$(BASE)" || { echo "usage: make bench-compare BASE=<src folder of another checkout>" >&2; exit 2; }

@@ -349,6 +349,8 @@ def compile_shared(c_path: str | os.PathLike, work_dir: str | os.PathLike, *,
 
 
 _DOUBLE_P = ctypes.c_void_p
+_F64 = np.dtype(np.float64)
+_PTR_CACHE = 32
 
 
 class CompiledController:
@@ -380,6 +382,7 @@ class CompiledController:
         self._c_reset.restype = None
         self.state = np.zeros(int(info["state_size"]))
         self._sp = self.state.ctypes.data
+        self._ptrs: dict[int, tuple[np.ndarray, int]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -387,6 +390,8 @@ class CompiledController:
         self._c_reset(self._sp)
 
     def _ptr(self, name: str, a: Any, writeable: bool = False) -> int:
+        """The data address of ``a`` after checking it is m contiguous float64 numbers
+        (ValueError naming it otherwise): the C step reads m doubles there."""
         if not (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == self._shape
                 and a.flags.c_contiguous and (a.flags.writeable or not writeable)):
             got = (f"shape {a.shape}, dtype {a.dtype}" if isinstance(a, np.ndarray)
@@ -396,14 +401,29 @@ class CompiledController:
                              f"{self.n_joints} numbers, got {got}")
         return int(a.ctypes.data)
 
+    def _cached_ptr(self, name: str, a: Any, writeable: bool = False) -> int:
+        # ``a.ctypes.data`` costs ~1.3 us: the address of an array checked once is kept
+        # with a reference to it (so its buffer, whose size cannot change while
+        # referenced, stays valid); dtype and shape are still checked on every call
+        entry = self._ptrs.get(id(a))
+        if entry is not None and entry[0] is a and a.dtype is _F64 \
+                and a.shape == self._shape:
+            return entry[1]
+        ptr = self._ptr(name, a, writeable)
+        if len(self._ptrs) >= _PTR_CACHE:
+            self._ptrs.clear()
+        self._ptrs[id(a)] = (a, ptr)
+        return ptr
+
     def step(self, t: float, q: np.ndarray, dq: np.ndarray, qd: np.ndarray,
              dqd: np.ndarray, ddqd: np.ndarray, tau_out: np.ndarray) -> np.ndarray:
         """Torques (N m) into ``tau_out`` for one sample, as ``Controller.step``; every
         array a contiguous float64 array of m numbers (ValueError naming one that is
-        not). Returns ``tau_out``."""
-        self._c_step(self._sp, float(t), self._ptr("q", q), self._ptr("dq", dq),
-                     self._ptr("qd", qd), self._ptr("dqd", dqd), self._ptr("ddqd", ddqd),
-                     self._ptr("tau_out", tau_out, writeable=True))
+        not; ``tau_out`` writeable). Returns ``tau_out``. The arrays last passed are
+        referenced until more than a few dozen others have been."""
+        p = self._cached_ptr
+        self._c_step(self._sp, t, p("q", q), p("dq", dq), p("qd", qd), p("dqd", dqd),
+                     p("ddqd", ddqd), p("tau_out", tau_out, True))
         return tau_out
 
     def bind(self, q: np.ndarray, dq: np.ndarray, qd: np.ndarray, dqd: np.ndarray,
