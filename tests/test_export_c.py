@@ -400,8 +400,8 @@ def test_no_compiler_is_a_clear_error(tmp_path):
 # --------------------------------------------------------------------------------------
 @needs_cc
 def test_cli_export_compiles_to_the_configs_controller(tmp_path, capsys):
-    from nsmc.experiments.config import load_config
     from nsmc.deploy.export_c import CompiledController, compile_shared
+    from nsmc.experiments.config import load_config
 
     out = tmp_path / "c"
     assert nsmc_main(["export-c", str(EXAMPLES / "dd_arm.toml"), "--out", str(out),

@@ -35,6 +35,7 @@ import math
 import os
 import shutil
 import subprocess
+import textwrap
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -184,13 +185,14 @@ def render(controller: Any, *, seed: int | None = 0, state: Any = None
 
     blocks = "\n".join(f" *   {k:<10s} offset {o:5d}, shape {tuple(shp)}"
                        for k, (o, shp) in learned.items()) or " *   (none)"
-    params = _comment(json.dumps(to_jsonable(c.get_params())))
+    params = "\n".join(" *   " + line for line in textwrap.wrap(
+        _comment(json.dumps(to_jsonable(c.get_params()))), 84, break_on_hyphens=False))
     ts = getattr(c, "Ts", None)
     origin = "from the state file given" if state is not None else f"from seed {seed}"
     rate = (f" * Call nsmc_step once per sample, every Ts = {ts!r} s (the sample time "
             f"its\n * hyperparameters were built for).\n" if ts is not None else "")
-    header = f"""/* {HEADER_NAME}: the {spec.kind} controller ({type(c).__name__}) of nsmc {__version__},
- * exported to C99. Generated file: export again instead of editing it.
+    header = f"""/* {HEADER_NAME}: the {spec.kind} controller ({type(c).__name__}) of nsmc
+ * {__version__}, exported to C99. Generated file: export again instead of editing it.
  *
  * nsmc_reset(state) writes the initial learned state ({origin});
  * nsmc_step(...) writes the torques tau (N m) for one sample from the time t (s), the
@@ -201,7 +203,8 @@ def render(controller: Any, *, seed: int | None = 0, state: Any = None
  * last step's diagnostics (S, U_eq, U_c, G, K) at NSMC_DIAG_OFFSET. Learned blocks:
 {blocks}
  *
- * Hyperparameters: {params}
+ * Hyperparameters (JSON; null stands for a value that is not finite, e.g. inf):
+{params}
  */
 #ifndef NSMC_CONTROLLER_H
 #define NSMC_CONTROLLER_H
@@ -375,10 +378,10 @@ class CompiledController:
         lib = ctypes.CDLL(str(self.library))
         self._lib = lib  # keeps the library loaded
         self._c_step = lib.nsmc_step
-        self._c_step.argtypes = [_DOUBLE_P, ctypes.c_double] + [_DOUBLE_P] * 6
+        self._c_step.argtypes = (_DOUBLE_P, ctypes.c_double, *([_DOUBLE_P] * 6))
         self._c_step.restype = None
         self._c_reset = lib.nsmc_reset
-        self._c_reset.argtypes = [_DOUBLE_P]
+        self._c_reset.argtypes = (_DOUBLE_P,)
         self._c_reset.restype = None
         self.state = np.zeros(int(info["state_size"]))
         self._sp = self.state.ctypes.data
