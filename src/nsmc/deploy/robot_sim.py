@@ -440,9 +440,27 @@ def _result(sc: Scenario, n: int, log: dict[str, np.ndarray], u_cmd: np.ndarray,
         x_final=x.copy(), success=ok, message="" if ok else reason, params=params)
 
 
+DESCRIPTION = """\
+A config's plant as a real-time robot on UDP (packet format: docs/deployment.md).
+
+After a controller's HELLO the robot sends its state every Ts (sim.Ts of the config)
+and integrates the plant between ticks with the config's substeps, disturbance and
+plant change. A command is applied on arrival (sim.delay = false) or from the next
+tick (sim.delay = true); one that comes after the next tick is late and not applied.
+After --brake-after missed periods in a row, or a STOP command, the robot brakes (zero
+torque plus damping) until the end. It stops by itself after --duration s of robot
+time, --hold-after-brake s after braking, or when no controller came within --wait s,
+and writes robot.npz (its log, in the result format) and robot_stats.json.
+
+Exit status: 0 for a run that ended as planned (its duration, or the controller's
+STOP); 1 if it braked on missed commands, diverged or saw no controller; 2 for bad
+input.
+"""
+
+
 def register(sub: Any) -> None:
     p = sub.add_parser("robot-sim", help="run a config's plant as a real-time robot on UDP",
-                       description=__doc__,
+                       description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", help="scenario config (TOML): plant, reference, [sim], [run]")
     p.add_argument("--listen", required=True, help="HOST:PORT to listen on (UDP)")

@@ -419,9 +419,32 @@ def _write(sc: Scenario, duration: float, result: SimulationResult, stats: dict[
     return files
 
 
+DESCRIPTION = """\
+The config's controller at the robot's rate, over UDP (packet format:
+docs/deployment.md).
+
+Each state from the robot is answered with the controller's step (--engine python) or
+its exported C step (--engine c) on the measured state and the reference at the
+robot's time, clamped to the plant's torque limits. It stops, sending zero torque with
+the STOP flag, when --duration s of robot time have passed; on a non-finite state or
+one outside the envelope (q within the reference's range widened by
+--position-margin, |q'| <= --velocity-limit); on a non-finite torque; after --watchdog
+periods without a state; when the robot brakes or ends; on Ctrl-C or SIGTERM.
+Malformed packets are counted and ignored.
+
+Writes runs/NAME.npz (the run in the result format), metrics.json, metrics.csv,
+report.md and rt_stats.json (rate, cycles, deadline misses, lost and bad packets,
+watchdog trips, latency and compute time percentiles), and one line saying why it
+stopped.
+
+Exit status: 0 if the duration was reached; 1 if it stopped for any other reason; 2
+for bad input.
+"""
+
+
 def register(sub: Any) -> None:
     p = sub.add_parser("serve", help="run a config's controller against a robot on UDP",
-                       description=__doc__,
+                       description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", help="scenario config (TOML): plant, controller, reference")
     p.add_argument("--robot", required=True, help="the robot's HOST:PORT (UDP)")
