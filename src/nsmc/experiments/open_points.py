@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cli_format import HelpFormatter
 from ..controllers import NSMC, SMC
 from ..controllers.nsmc import recommended_sizing
 from ..errors import ConfigError
@@ -24,6 +25,7 @@ from ..io import atomic_write_text
 from ..plants import TwoLinkArm
 from ..sim import SimOptions
 from ..trajectories import final_cycle, paper_reference
+from .cold_start import say_if_compiling
 from .pipeline import Scenario, scenario_metrics
 
 RATE = {"nn2_increments": "rate"}
@@ -135,6 +137,7 @@ def run_study(duration: float = 100.0, variants: list[str] | None = None, seed: 
     if progress:
         from tqdm import tqdm
 
+        say_if_compiling((arm, ctrl) for _, ctrl, _ in jobs)
         iterator = tqdm(jobs, desc="study", unit="run")
     for name, ctrl, desc in iterator:
         rows[name] = {"description": desc, **measure(name, ctrl)}
@@ -175,14 +178,17 @@ def to_markdown(study: dict[str, Any]) -> str:
 
 def register(sub: Any) -> None:
     p = sub.add_parser("study", help="measure every reading of the paper's open points",
-                       description=__doc__)
-    p.add_argument("--out", default="results/study", help="output folder (default %(default)s)")
-    p.add_argument("--duration", type=float, default=100.0,
+                       description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("--out", metavar="DIR", default="results/study",
+                   help="output folder (default %(default)s)")
+    p.add_argument("--duration", metavar="S", type=float, default=100.0,
                    help="simulated seconds per run (default %(default)s)")
-    p.add_argument("--variants", default=None,
+    p.add_argument("--variants", metavar="A,B,...", default=None,
                    help=f"comma-separated subset of: {', '.join(VARIANTS)}")
-    p.add_argument("--seed", type=int, default=0, help="NN1 initialisation seed")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--seed", metavar="N", type=int, default=0,
+                   help="NN1 initialisation seed (default 0)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (nor the note that kernels are being compiled)")
     p.set_defaults(func=_main)
 
 

@@ -14,7 +14,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ..cli_format import HelpFormatter
 from ..errors import ConfigError
+from .cold_start import say_if_compiling
 from .paper import (
     CONTROLLERS,
     DEFAULT_CONTROLLERS,
@@ -93,6 +95,8 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    if not args.no_progress:
+        say_if_compiling((sc.plant, sc.controller) for sc in scenario.scenarios(controllers))
     doc = reproduce(out, scenario, controllers, progress=not args.no_progress)
     print(f"nsmc reproduce: {len(controllers)} controllers, {scenario.duration:g} s simulated,"
           f" {doc['wall_time_s']:.1f} s wall time; wrote {out}/report.md")
@@ -113,6 +117,7 @@ def register(subparsers: Any) -> None:
                     f"{', '.join(ROBUSTNESS_CONTROLLERS)}; write metrics.json, metrics.csv, "
                     "report.md, the paper's figures (PNG) and the runs (runs/*.npz) into "
                     "the output folder, and measure the paper's claims C1-C6.",
+        formatter_class=HelpFormatter,
     )
     p.add_argument("--out", metavar="DIR", default=str(DEFAULT_OUT),
                    help=f"output folder, created if missing (default: {DEFAULT_OUT})")
@@ -134,5 +139,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--nominal-scale", metavar="F", type=float, default=1.0,
                    help="the model-based controllers' nominal arm is the true arm with "
                         "inertia and friction scaled by F (default 1: exact model)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (nor the note that kernels are being compiled)")
     p.set_defaults(func=_run)

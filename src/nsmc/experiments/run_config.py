@@ -18,9 +18,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..figures import figure_group
 from ..trajectories import final_cycle
+from .cold_start import say_if_compiling
 from .config import load_config
 from .pipeline import Experiment, Scenario, run_experiment
 
@@ -70,11 +72,12 @@ def _describe(plant: Any) -> Any:
 def register(sub: Any) -> None:
     p = sub.add_parser("run", help="run a scenario from a TOML config (exit 1 if the "
                                    "simulation fails, 2 on a bad config)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("config", help="scenario config (TOML); see examples/")
-    p.add_argument("--out", default=None,
+    p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<config name>/)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (nor the note that kernels are being compiled)")
     p.set_defaults(func=_main)
 
 
@@ -88,6 +91,8 @@ def _main(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / sc.name
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder")
+    if not args.no_progress:
+        say_if_compiling([(sc.plant, sc.controller)])
     doc = run_scenario(sc, out, progress=not args.no_progress)
     name, e = next(iter(doc["controllers"].items()))
     rms = e.get("rms_error")

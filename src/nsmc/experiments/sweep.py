@@ -36,6 +36,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..io import atomic_write_text, to_jsonable, write_json
 from ..metrics import metric_names
@@ -174,13 +175,19 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
     _check_scheduler(scheduler)
     points = expand(spec)
     # validate every point before spending time on any, or writing anything
+    runs = []
     for p in points:
         try:
-            scenario_from_dict(copy.deepcopy(p["config"]), base=Path(base))
+            sc = scenario_from_dict(copy.deepcopy(p["config"]), base=Path(base))
+            runs.append((sc.plant, sc.controller))
         except ConfigError as exc:
             raise ConfigError(exc.field, exc.value,
                               f"{exc.allowed} (sweep point {p['point']})") from None
     client = _client(scheduler, workers)  # an unreachable scheduler: refused, nothing made
+    if progress and client is None:  # (a remote cluster compiles in its own caches)
+        from .cold_start import say_if_compiling
+
+        say_if_compiling(runs)
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
         with _folder_lock(out):
@@ -259,15 +266,17 @@ def _csv(rows: list[dict[str, Any]], keys: list[str]) -> str:
 
 def register(sub: Any) -> None:
     p = sub.add_parser("sweep", help="run (or resume) a parameter sweep with Dask",
-                       description=__doc__)
+                       description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("config", help="scenario config with a [sweep] table (TOML)")
-    p.add_argument("--out", default=None, help="output folder (default results/<name>/)")
-    p.add_argument("--scheduler", default="processes",
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder (default results/<name>/)")
+    p.add_argument("--scheduler", metavar="NAME", default="processes",
                    help="processes | threads | synchronous | tcp://host:port "
                         "(default %(default)s)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", metavar="N", type=int, default=None,
                    help="local worker processes (default: all cores)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (nor the note that kernels are being compiled)")
     p.set_defaults(func=_main)
 
 

@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..metrics import METRICS, metric_names
 from ..report import joint_names, num
@@ -49,12 +50,12 @@ def _cell(entry: dict[str, Any], key: str) -> str:
 
 def register(sub: Any) -> None:
     p = sub.add_parser("table", help="print a markdown table of metrics from a metrics.json",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("metrics_json", help="a metrics.json written by run/reproduce")
-    p.add_argument("--metrics", default=",".join(DEFAULT_METRICS),
+    p.add_argument("--metrics", metavar="A,B,...", default=",".join(DEFAULT_METRICS),
                    help="comma-separated metric names (default %(default)s)")
-    p.add_argument("--variant", default=None, help="also show this variant's metrics "
-                   "(e.g. payload)")
+    p.add_argument("--variant", metavar="NAME", default=None,
+                   help="also show this variant's metrics (e.g. payload)")
     p.set_defaults(func=_main)
 
 
