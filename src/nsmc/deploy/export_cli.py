@@ -1,12 +1,12 @@
-"""``nsmc export-c CONFIG.toml --out DIR [--state FILE] [--seed N]``: the controller of a
+"""nsmc export-c CONFIG.toml --out DIR [--state FILE] [--seed N]: the controller of a
 scenario config as plain C99.
 
-The controller is built from the config exactly as ``nsmc run`` builds it (its preset
-sized for the config's plant, reference and sample time, with the config's keys), and
-written as ``DIR/nsmc_controller.h`` and ``DIR/nsmc_controller.c`` (see
-:mod:`nsmc.deploy.export_c`): the hyperparameters baked in, the initial learned state
-from the seed (default: the config's ``[run] seed``) or from a learned state saved by
-``Controller.save_state`` (``--state``, a warm start).
+The controller is built from the config exactly as nsmc run builds it (its preset sized
+for the config's plant, reference and sample time, with the config's keys), and written
+as DIR/nsmc_controller.h and DIR/nsmc_controller.c (see docs/deployment.md): the
+hyperparameters baked in, the initial learned state from the seed (default: the
+config's [run] seed) or from a learned state saved by Controller.save_state (--state,
+a warm start).
 
 Exit status: 0 when written; 2 for a bad config or option, a controller without a C
 export or a nominal model without a closed form (one line on stderr naming the field).
