@@ -21,6 +21,7 @@ QUINTIC = {
              "[0.1, -0.685, 0.1, -2.256, 0.1, 1.671, 0.885]]",
 }
 BUILT_IN = ("pd", "computed_torque", "smc", "nsmc", "nsmc_recommended", "smc_model_free",
+            "nsmc_recommended_model_free",
             "super_twisting", "super_twisting_model", "adaptive_smc", "adaptive_smc_model",
             "terminal_smc", "slotine_li", "rbf_smc", "fel")
 # one bad value per preset: (TOML line, the field the error must name)
@@ -31,6 +32,7 @@ BAD = {
     "nsmc": ("mu = -1.0", "mu"),
     "nsmc_recommended": ('nn1_bias = "yes"', "nn1_bias"),
     "smc_model_free": ("boundary_layer = 0.0", "boundary_layer"),
+    "nsmc_recommended_model_free": ('nn1_step = "fast"', "nn1_step"),
     "super_twisting": ('k1 = "high"', "k1"),
     "super_twisting_model": ("k2 = -1.0", "k2"),
     "adaptive_smc": ("eps = 0.0", "eps"),
