@@ -22,6 +22,8 @@ COMMANDS = [
     "nsmc.experiments.open_points",
     "nsmc.experiments.sweep",
     "nsmc.experiments.table",
+    "nsmc.experiments.any_arm",
+    "nsmc.experiments.suite",
     "nsmc.deploy.export_cli",
     "nsmc.deploy.robot_sim",
     "nsmc.deploy.serve",

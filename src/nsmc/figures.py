@@ -38,6 +38,9 @@ class FigureContext:
         Reference period, s (inf if it does not repeat).
     title : str
         A title prefix for the figures.
+    tables : dict
+        Tabular results for figures drawn from many runs' numbers rather than their
+        trajectories (e.g. the suite's per-run records).
     """
 
     runs: Mapping[str, SimulationResult]
@@ -49,6 +52,7 @@ class FigureContext:
     period: float = float("inf")
     title: str = ""
     variants: Mapping[str, Mapping[str, SimulationResult]] = field(default_factory=dict)
+    tables: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def main(self) -> SimulationResult | None:

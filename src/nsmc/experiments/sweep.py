@@ -106,7 +106,7 @@ def run_point(config: dict[str, Any], base: str, out_file: str) -> dict[str, Any
     return doc
 
 
-def _check_scheduler(scheduler: Any) -> None:
+def check_scheduler(scheduler: Any) -> None:
     if not (isinstance(scheduler, str) and (
             scheduler in SCHEDULERS
             or scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")))):
@@ -118,8 +118,8 @@ def _check_scheduler(scheduler: Any) -> None:
 SCHEDULER_TIMEOUT = 10.0
 
 
-def _client(scheduler: str, workers: int | None) -> Any:
-    _check_scheduler(scheduler)
+def scheduler_client(scheduler: str, workers: int | None) -> Any:
+    check_scheduler(scheduler)
     if scheduler in SCHEDULERS:
         return None
     from distributed import Client
@@ -132,7 +132,7 @@ def _client(scheduler: str, workers: int | None) -> Any:
                           f"{SCHEDULER_TIMEOUT:g} s: {type(exc).__name__})") from None
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Worker initialiser: the worker gets SIGKILL when the sweep's process dies (Linux
     prctl PR_SET_PDEATHSIG), so a killed sweep leaves no worker running points."""
     import ctypes
@@ -145,17 +145,17 @@ def _die_with_parent() -> None:
 
 
 @contextlib.contextmanager
-def _folder_lock(out: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``out/.sweep.lock`` (ConfigError if another sweep into
-    the same folder holds it); released when the process ends, even by SIGKILL."""
+def folder_lock(out: Path, what: str = "sweep") -> Iterator[None]:
+    """Hold an exclusive lock on ``out/.<what>.lock`` (ConfigError if another ``what``
+    into the same folder holds it); released when the process ends, even by SIGKILL."""
     import fcntl
 
-    fd = os.open(out / ".sweep.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(out / f".{what}.lock", os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise ConfigError("--out", str(out), "a folder no other sweep is writing to "
+            raise ConfigError("--out", str(out), f"a folder no other {what} is writing to "
                                                  "(one is running now)") from None
         yield
     finally:
@@ -172,7 +172,7 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
-    _check_scheduler(scheduler)
+    check_scheduler(scheduler)
     points = expand(spec)
     # validate every point before spending time on any, or writing anything
     runs = []
@@ -183,14 +183,14 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
         except ConfigError as exc:
             raise ConfigError(exc.field, exc.value,
                               f"{exc.allowed} (sweep point {p['point']})") from None
-    client = _client(scheduler, workers)  # an unreachable scheduler: refused, nothing made
+    client = scheduler_client(scheduler, workers)  # unreachable: refused, nothing made
     if progress and client is None:  # (a remote cluster compiles in its own caches)
         from .cold_start import say_if_compiling
 
         say_if_compiling(runs)
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
-        with _folder_lock(out):
+        with folder_lock(out):
             return _run_locked(points, out, base, scheduler, client, workers, progress)
     finally:
         if client is not None:
@@ -219,7 +219,7 @@ def _run_locked(points: list[dict[str, Any]], out: Path, base: str | Path, sched
         if client is None:
             kw["scheduler"] = scheduler
             if scheduler == "processes":
-                kw["initializer"] = _die_with_parent  # workers die with this process
+                kw["initializer"] = die_with_parent  # workers die with this process
                 if workers:
                     kw["num_workers"] = workers
         if progress and client is None:

@@ -142,8 +142,9 @@ class SimulationResult:
                                 x_final=self.x_final, success=self.success,
                                 message=self.message, params=self.params)
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write to ``path`` (.npz) atomically; returns the path."""
+    def save(self, path: str | os.PathLike, compressed: bool = False) -> Path:
+        """Write to ``path`` (.npz, zip-compressed if ``compressed``) atomically; returns
+        the path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"success": self.success, "message": self.message, "params": self.params,
@@ -156,7 +157,8 @@ class SimulationResult:
         arrays["loop__q_meas_prev"] = self.loop_state.q_meas_prev
         arrays["loop__estimator"] = self.loop_state.estimator
         with atomic_path(path, suffix=".npz") as tmp:
-            np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)
+            (np.savez_compressed if compressed else np.savez)(
+                tmp, __meta__=np.array(json.dumps(meta)), **arrays)
         return path
 
     @classmethod

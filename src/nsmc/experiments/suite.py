@@ -1,0 +1,563 @@
+"""``nsmc suite``: every controller on the standard arms under the faults that matter.
+
+The grid is arm x scenario x controller x seed:
+
+* arms: the standard arm registry (:mod:`nsmc.plants.arms`, ``docs/arms.md``), each with
+  its own reference, sample time and torque limits;
+* scenarios: the suite-scenario registry (:mod:`.suite_scenarios`);
+* controllers: every registered preset (:func:`nsmc.controllers.registry.presets`),
+  each built for the arm by its own sizing rule from the arm's limits and reference
+  (no per-arm tuning). A controller that cannot be built for an arm (a ConfigError of
+  its sizing rule) and a scenario that cannot apply to it are *not applicable* cells
+  with the reason; a scenario that changes only the nominal model (``model_only``) is
+  run by the model-based controllers only, the others' nominal runs standing for it;
+* seeds: Monte Carlo run ``s`` draws its initial error from seed ``s``
+  (:func:`.suite_scenarios.initial_error`), resets the controller's learned state
+  with ``s`` and seeds the sensor noise with ``s``.
+
+Every run is a pipeline :class:`~.pipeline.Scenario`; its metrics are the metric
+registry's over the final reference cycle. A cell (arm, scenario, controller) is one
+Dask task (threads, local processes or a ``tcp://`` scheduler, as ``nsmc sweep``);
+on the compiled two-link arms its seeds run as one batch of the compiled engine
+(:func:`nsmc.sim.simulate_batch`, equal to single runs bit for bit), elsewhere one by
+one. Each run writes ``runs/<id>.npz`` (compressed; the trajectories from which every
+table number is recomputed) and then ``points/<id>.json`` (its metrics and exact
+config), each atomically; a run whose files exist is not run again, so a killed suite
+resumes with nothing lost or duplicated. At the end: ``suite.json``, ``suite.csv``
+(one row per run and joint), ``leaderboard.md`` and the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import functools
+import hashlib
+import io
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..controllers.registry import build_controller, preset, presets
+from ..errors import ConfigError
+from ..io import atomic_write_text, to_jsonable, write_json
+from ..metrics import cycle_rms_error, evaluate
+from ..sim import SimOptions, SimulationResult, simulate_batch
+from .pipeline import Scenario, covers
+from .suite_scenarios import (
+    ArmContext,
+    NotApplicable,
+    ScenarioSetup,
+    initial_error,
+    inverse_dynamics_peak,
+    substeps_for,
+    suite_scenario,
+    suite_scenarios,
+)
+from .sweep import check_scheduler, die_with_parent, folder_lock, scheduler_client
+
+#: the metrics of a suite row, in CSV order: the issue's columns first (worst_cycle_rms
+#: is the registry's worst_cycle_rms_error), then the others that the saved runs
+#: recompute (every one a function of t, q, q', q_d, q_d', u and the torque limits)
+COLUMNS = {
+    "rms_error": "rms_error",
+    "worst_cycle_rms": "worst_cycle_rms_error",
+    "max_abs_error": "max_abs_error",
+    "chattering_index": "chattering_index",
+    "saturation_fraction": "saturation_fraction",
+    "control_rms": "control_rms",
+    "peak_control": "peak_control",
+    "hf_power_ratio": "hf_power_ratio",
+    "rms_velocity_error": "rms_velocity_error",
+    "worst_cycle_chattering_index": "worst_cycle_chattering_index",
+    "cycles_to_settle": "cycles_to_settle",
+}
+
+
+@dataclass(frozen=True)
+class Mode:
+    """How much a suite runs: Monte Carlo runs per cell and reference cycles per run.
+
+    Attributes
+    ----------
+    name : str
+        "full" or "quick".
+    seeds : int
+        Runs per cell (seeds 0 .. seeds - 1).
+    cycles : int
+        Reference cycles per run on the compiled (analytic two-link) arms, at least.
+    min_duration : float
+        ... and at least this long, s (whole cycles): short-period arms get as much
+        time to learn as the others.
+    cycles_model_arms : float
+        Reference cycles per run on the arms simulated in Python (Pinocchio: UR5,
+        Panda), whose runs cost ~30x more per simulated second.
+    """
+
+    name: str
+    seeds: int
+    cycles: int
+    min_duration: float
+    cycles_model_arms: float
+
+
+FULL = Mode("full", seeds=5, cycles=5, min_duration=20.0, cycles_model_arms=2)
+QUICK = Mode("quick", seeds=1, cycles=2, min_duration=0.0, cycles_model_arms=0.5)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The suite's grid after planning: the cells to run and those not applicable."""
+
+    cells: list[dict[str, Any]]
+    not_applicable: list[dict[str, Any]]
+    arms: dict[str, dict[str, Any]]
+    scenarios: dict[str, dict[str, Any]]
+    controllers: list[str]
+    mode: Mode
+
+
+# --- arms ----------------------------------------------------------------------------
+def _arm_registry() -> dict[str, Any]:
+    from ..plants.arms import arms
+
+    return arms()
+
+
+def compiled_arm(plant: Any) -> bool:
+    """True if the arm runs on the compiled engine (the analytic two-link arm)."""
+    from ..plants import TwoLinkArm
+
+    return type(plant) is TwoLinkArm
+
+
+@functools.lru_cache(maxsize=32)
+def arm_context(name: str, mode: Mode) -> ArmContext:
+    """The arm ``name`` as the scenarios see it in ``mode`` (cached per process)."""
+    from ..plants.arms import arm
+
+    a = arm(name)
+    plant = a.make_plant()
+    reference = a.make_reference()
+    period = float(a.period)
+    if compiled_arm(plant):
+        cycles: float = max(mode.cycles, math.ceil(mode.min_duration / period - 1e-9))
+    else:
+        cycles = mode.cycles_model_arms
+    _, _, ddqd = reference.evaluate(np.linspace(0.0, period, 2001))
+    Ts = float(a.Ts)
+    # on the sample grid, so that the last sample closes the final cycle
+    duration = math.ceil(cycles * period / Ts - 1e-6) * Ts
+    return ArmContext(name=name, plant=plant, reference=reference, Ts=Ts,
+                      duration=duration, period=period,
+                      peak_torque=inverse_dynamics_peak(plant, reference, period),
+                      ddq_max=float(np.max(np.abs(ddqd))), compiled=compiled_arm(plant))
+
+
+def _options(ctx: ArmContext, setup: ScenarioSetup, seed: int = 0) -> SimOptions:
+    kw: dict[str, Any] = {"Ts": ctx.Ts, "substeps": substeps_for(ctx.Ts, ctx.compiled)}
+    kw.update(setup.options)
+    kw["noise_seed"] = int(seed)
+    return SimOptions(**kw)
+
+
+def _build(ctx: ArmContext, setup: ScenarioSetup, controller: str) -> Any:
+    """The controller for the arm and scenario, by its sizing rule (NotApplicable with
+    the reason if its rule refuses the arm)."""
+    hyper: dict[str, Any] = {}
+    if setup.nominal_scale is not None and preset(controller).needs_model:
+        hyper["nominal_scale"] = setup.nominal_scale
+    Ts = float(setup.options.get("Ts", ctx.Ts))
+    try:
+        c = build_controller(controller, ctx.plant, Ts, reference=ctx.reference, **hyper)
+        c.reset(0)
+    except (ConfigError, NotImplementedError) as exc:
+        raise NotApplicable(f"{type(exc).__name__}: {exc}") from None
+    return c
+
+
+# --- planning ------------------------------------------------------------------------
+def run_id(arm: str, scenario: str, controller: str, seed: int, duration: float) -> str:
+    """The file name of one run: its coordinates and a hash of what defines it."""
+    key = json.dumps([arm, scenario, controller, seed, duration, __version__])
+    digest = hashlib.sha256(key.encode()).hexdigest()[:8]
+    return f"{arm}.{scenario}.{controller}.s{seed}.{digest}"
+
+
+def parse_names(value: str | None, known: Sequence[str], option: str) -> list[str]:
+    """Names from ``a,b,...`` (None: all of ``known``), validated, order kept."""
+    if value is None:
+        return list(known)
+    names = [s.strip() for s in value.split(",") if s.strip()]
+    if not names or any(n not in known for n in names):
+        bad = next((n for n in names if n not in known), value)
+        raise ConfigError(option, bad, f"comma-separated names from: {', '.join(known)}")
+    return list(dict.fromkeys(names))
+
+
+def plan(arms: Sequence[str], scenarios: Sequence[str], controllers: Sequence[str],
+         mode: Mode) -> Plan:
+    """Every cell of the grid, each either to run or not applicable (with the reason)."""
+    cells: list[dict[str, Any]] = []
+    na: list[dict[str, Any]] = []
+    arm_info: dict[str, dict[str, Any]] = {}
+    registry = _arm_registry()
+    for a in arms:
+        ctx = arm_context(a, mode)
+        preset_a = registry[a]
+        arm_info[a] = {
+            "title": preset_a.title, "source": preset_a.source, "Ts": ctx.Ts,
+            "period": ctx.period, "duration": ctx.duration, "n_joints": int(ctx.plant.n_joints),
+            "tau_max": np.asarray(ctx.plant.tau_max, float).tolist(),
+            "peak_torque": ctx.peak_torque.tolist(), "engine":
+                "compiled" if compiled_arm(ctx.plant) else "python",
+            "joint_names": _joint_names(ctx.plant)}
+        for s in scenarios:
+            sc = suite_scenario(s)
+            try:
+                setup = sc.apply(ctx)
+            except NotApplicable as exc:
+                na += [{"arm": a, "scenario": s, "controller": c, "reason": str(exc)}
+                       for c in controllers]
+                continue
+            for c in controllers:
+                if sc.model_only and not preset(c).needs_model:
+                    na.append({"arm": a, "scenario": s, "controller": c, "reason":
+                               "needs no model: its nominal run stands for this scenario",
+                               "same_as": "nominal"})
+                    continue
+                try:
+                    built = _build(ctx, setup, c)
+                except NotApplicable as exc:
+                    na.append({"arm": a, "scenario": s, "controller": c, "reason": str(exc)})
+                    continue
+                seeds = list(range(mode.seeds))
+                cells.append({
+                    "arm": a, "scenario": s, "controller": c, "seeds": seeds,
+                    "ids": [run_id(a, s, c, sd, ctx.duration) for sd in seeds],
+                    "needs_model": bool(built.needs_model)})
+    return Plan(cells, na, arm_info,
+                {s: {"description": suite_scenario(s).description,
+                     "model_only": suite_scenario(s).model_only} for s in scenarios},
+                list(controllers), mode)
+
+
+def _joint_names(plant: Any) -> list[str]:
+    from ..sim.simulator import joint_names
+
+    return list(joint_names(plant))
+
+
+# --- one cell (a Dask task) ----------------------------------------------------------
+def _scenario(ctx: ArmContext, setup: ScenarioSetup, cell: dict[str, Any], seed: int,
+              controller: Any) -> Scenario:
+    m = int(ctx.plant.n_joints)
+    opts = _options(ctx, setup, seed)
+    e0 = initial_error(seed, m)
+    config = {
+        "arm": ctx.name, "scenario": cell["scenario"], "controller": cell["controller"],
+        "seed": seed, "initial_error": e0, "duration": ctx.duration,
+        "scenario_setup": setup.describe, "nominal_scale": setup.nominal_scale,
+        "options": opts.to_dict(),
+        "controller_params": {k: v for k, v in controller.get_params().items()
+                              if k != "nominal"},
+    }
+    return Scenario(name=run_id(ctx.name, cell["scenario"], cell["controller"], seed,
+                                ctx.duration),
+                    plant=ctx.plant, controller=controller, reference=ctx.reference,
+                    options=opts, duration=ctx.duration, seed=seed, initial_error=e0,
+                    config=to_jsonable(config), label=cell["controller"])
+
+
+def run_cell(cell: dict[str, Any], mode: Mode, out_dir: str) -> int:
+    """Run the seeds of ``cell`` whose files are missing; returns how many ran."""
+    out = Path(out_dir)
+    todo = [sd for sd, i in zip(cell["seeds"], cell["ids"], strict=True)
+            if not run_done(out, i)]
+    if not todo:
+        return 0
+    ctx = arm_context(cell["arm"], mode)
+    setup = suite_scenario(cell["scenario"]).apply(ctx)
+    scenarios = [_scenario(ctx, setup, cell, sd, _build(ctx, setup, cell["controller"]))
+                 for sd in todo]
+    t0 = time.perf_counter()
+    results = _run_batch(scenarios) if compiled_arm(ctx.plant) else None
+    if results is not None:
+        wall = (time.perf_counter() - t0) / len(scenarios)
+        for sc, r in zip(scenarios, results, strict=True):
+            _write_run(out, sc, r, wall, "batch")
+        return len(scenarios)
+    for sc in scenarios:
+        t = time.perf_counter()
+        r = sc.simulate()
+        _write_run(out, sc, r, time.perf_counter() - t, "single")
+    return len(scenarios)
+
+
+def _run_batch(scenarios: list[Scenario]) -> list[SimulationResult] | None:
+    """The scenarios (same arm, options but the noise seed, controller kind) as one
+    compiled batch, or None where the batch does not apply."""
+    first = scenarios[0]
+    opts = replace(first.options, noise_seed=0)  # the batch seeds each run's noise itself
+    try:
+        batch = simulate_batch(first.plant, [sc.controller for sc in scenarios],
+                               first.reference, first.duration, options=opts,
+                               initial_errors=np.stack([sc.initial_error for sc in scenarios]),
+                               seeds=[sc.seed for sc in scenarios])
+    except ConfigError:
+        return None
+    results = []
+    for b, sc in enumerate(scenarios):
+        r = batch[b]
+        r.params["options"] = sc.options.to_dict()  # what ran: noise seeded by the seed
+        r.params["q0"] = (r.q_d[0] - sc.initial_error).tolist() if r.t.size else None
+        results.append(r)
+    return results
+
+
+def run_done(out: Path, rid: str) -> bool:
+    """True if run ``rid`` has its saved run and a complete point file."""
+    point = out / "points" / f"{rid}.json"
+    if not (point.is_file() and (out / "runs" / f"{rid}.npz").is_file()):
+        return False
+    try:
+        doc = json.loads(point.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("id") == rid and "success" in doc
+
+
+def save_run(result: SimulationResult, path: Path) -> Path:
+    """Write ``result`` compressed, without the controller's internal diagnostics
+    (loadable with :meth:`SimulationResult.load`)."""
+    lean = replace(result, diagnostics={})
+    return lean.save(path, compressed=True)
+
+
+def run_metrics(sc: Scenario, result: SimulationResult) -> dict[str, Any]:
+    """The suite's metrics of one run (None per joint where not defined or the run did
+    not cover the final window)."""
+    m = int(sc.plant.n_joints)
+    window = sc.final_window()
+    names = list(COLUMNS.values())
+    if covers(result, window):
+        values = evaluate(result, sc.metric_context(), names=names)
+        return {k: (v if v is not None else [None] * m) for k, v in values.items()}
+    return {k: [None] * m for k in names}
+
+
+def _write_run(out: Path, sc: Scenario, r: SimulationResult, wall: float, how: str) -> None:
+    save_run(r, out / "runs" / f"{sc.name}.npz")
+    curve = cycle_rms_error(r, sc.period) if r.t.size and r.t.size * r.Ts >= sc.period \
+        else np.zeros((0, r.n_joints))
+    doc = {"id": sc.name, "arm": sc.config["arm"], "scenario": sc.config["scenario"],
+           "controller": sc.config["controller"], "seed": sc.seed,
+           "success": bool(r.success), "message": r.message, "window": sc.final_window(),
+           "engine": r.params.get("engine"), "executed_as": how, "wall_s": wall,
+           "simulated_s": float(r.t[-1] + r.Ts) if r.t.size else 0.0,
+           "joint_names": list(r.joint_names),
+           "tau_max": np.asarray(sc.plant.tau_max, float),
+           "metrics": run_metrics(sc, r), "cycle_rms": curve, "config": sc.config}
+    write_json(out / "points" / f"{sc.name}.json", doc, indent=None)
+
+
+# --- running -------------------------------------------------------------------------
+def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
+              scenarios: Sequence[str] | None = None,
+              controllers: Sequence[str] | None = None, mode: Mode = FULL,
+              scheduler: str = "processes", workers: int | None = None,
+              progress: bool = True, figures: bool = True) -> dict[str, Any]:
+    """Run (or resume) the suite into ``out_dir``; returns the suite document.
+
+    ``arms``, ``scenarios``, ``controllers``: names (None: every registered one).
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    check_scheduler(scheduler)
+    arm_names = list(arms) if arms is not None else list(_arm_registry())
+    scen_names = list(scenarios) if scenarios is not None else list(suite_scenarios())
+    ctrl_names = list(controllers) if controllers is not None else list(presets())
+    t_start = time.perf_counter()
+    p = plan(arm_names, scen_names, ctrl_names, mode)
+    client = scheduler_client(scheduler, workers)  # unreachable: refused, nothing made
+    try:
+        (out / "points").mkdir(parents=True, exist_ok=True)
+        (out / "runs").mkdir(parents=True, exist_ok=True)
+        with folder_lock(out, "suite"):
+            n_now = _execute(p, out, scheduler, client, workers, progress)
+            t_runs = time.perf_counter() - t_start
+            return write_outputs(p, out, n_run_now=n_now, wall_s=t_runs, figures=figures,
+                                 scheduler=scheduler)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _execute(p: Plan, out: Path, scheduler: str, client: Any, workers: int | None,
+             progress: bool) -> int:
+    import dask
+
+    todo = [c for c in p.cells if not all(run_done(out, i) for i in c["ids"])]
+    if not todo:
+        return 0
+    # the slow cells first, so that no long task starts last
+    todo.sort(key=lambda c: p.arms[c["arm"]]["engine"] != "python")
+    tasks = [dask.delayed(run_cell)(c, p.mode, str(out),
+                                    dask_key_name=f"cell-{c['arm']}-{c['scenario']}-"
+                                                  f"{c['controller']}")
+             for c in todo]
+    if client is not None:
+        futures = client.compute(tasks)
+        if progress:
+            from distributed import as_completed
+            from tqdm import tqdm
+
+            for f in tqdm(as_completed(futures), total=len(futures), desc="suite",
+                          unit="cell", file=sys.stderr):
+                f.result()
+        counts = client.gather(futures)
+        return int(sum(counts))
+    kw: dict[str, Any] = {"scheduler": scheduler}
+    if scheduler == "processes":
+        kw["initializer"] = die_with_parent
+        if workers:
+            kw["num_workers"] = workers
+    bar: Any = contextlib.nullcontext()
+    if progress:
+        from dask.diagnostics import ProgressBar
+
+        bar = ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr)
+    with bar:
+        counts = dask.compute(*tasks, **kw)
+    return int(sum(counts))
+
+
+# --- outputs -------------------------------------------------------------------------
+def collect(p: Plan, out: Path) -> list[dict[str, Any]]:
+    """The point documents of every planned run, in plan order."""
+    runs = []
+    for c in p.cells:
+        for rid in c["ids"]:
+            runs.append(json.loads((out / "points" / f"{rid}.json").read_text("utf-8")))
+    return runs
+
+
+def rows_csv(runs: Sequence[dict[str, Any]]) -> str:
+    """One row per run and joint."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["run_id", "arm", "scenario", "controller", "seed", "joint", "joint_name",
+                "success", *COLUMNS, "message"])
+    for r in runs:
+        names = r["joint_names"]
+        for j, name in enumerate(names):
+            vals = [(r["metrics"].get(metric) or [None] * len(names))[j]
+                    for metric in COLUMNS.values()]
+            w.writerow([r["id"], r["arm"], r["scenario"], r["controller"], r["seed"], j + 1,
+                        name, r["success"], *["" if v is None else repr(float(v))
+                                               for v in vals], r["message"]])
+    return buf.getvalue()
+
+
+def suite_document(p: Plan, runs: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
+    """suite.json: the grid, the not-applicable cells, and one entry per run and joint
+    (with the run's exact config)."""
+    rows = []
+    for r in runs:
+        for j, name in enumerate(r["joint_names"]):
+            rows.append({
+                "run_id": r["id"], "arm": r["arm"], "scenario": r["scenario"],
+                "controller": r["controller"], "seed": r["seed"], "joint": j + 1,
+                "joint_name": name, "success": r["success"], "message": r["message"],
+                **{col: (r["metrics"].get(metric) or [None] * (j + 1))[j]
+                   for col, metric in COLUMNS.items()}})
+    return to_jsonable({
+        "nsmc_version": __version__, "mode": p.mode.__dict__, **extra,
+        "arms": p.arms, "scenarios": p.scenarios, "controllers": p.controllers,
+        "not_applicable": p.not_applicable,
+        "runs": [{k: v for k, v in r.items() if k not in ("metrics",)} for r in runs],
+        "rows": rows})
+
+
+def write_outputs(p: Plan, out: Path, *, n_run_now: int, wall_s: float, figures: bool = True,
+                  scheduler: str = "") -> dict[str, Any]:
+    """suite.json, suite.csv, leaderboard.md and the figures from the point files."""
+    from .suite_report import leaderboard_markdown
+
+    runs = collect(p, out)
+    doc = suite_document(p, runs, n_runs=len(runs), n_run_now=n_run_now,
+                         wall_time_s=wall_s, scheduler=scheduler)
+    write_json(out / "suite.json", doc, indent=None)
+    atomic_write_text(out / "suite.csv", rows_csv(runs))
+    drawn: list[tuple[str, str]] = []
+    if figures:
+        from .suite_figures import draw_suite_figures
+
+        drawn = draw_suite_figures(p, runs, out)
+    atomic_write_text(out / "leaderboard.md", leaderboard_markdown(p, runs, figures=drawn))
+    doc["figures"] = [f for f, _ in drawn]
+    return doc
+
+
+# --- command line --------------------------------------------------------------------
+def register(sub: Any) -> None:
+    p = sub.add_parser("suite", help="benchmark every controller on the standard arms and "
+                                     "scenarios (Monte Carlo, Dask, resumable)",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true",
+                   help=f"{QUICK.seeds} seed per cell, {QUICK.cycles} reference cycles "
+                        f"({QUICK.cycles_model_arms:g} on the Pinocchio arms) instead of "
+                        f"{FULL.seeds} seeds and {FULL.cycles} cycles, at least "
+                        f"{FULL.min_duration:g} s ({FULL.cycles_model_arms:g} cycles)")
+    p.add_argument("--arms", metavar="A,B,...", default=None,
+                   help="comma-separated arms (default: every registered arm)")
+    p.add_argument("--scenarios", metavar="A,B,...", default=None,
+                   help="comma-separated scenarios (default: all)")
+    p.add_argument("--controllers", metavar="A,B,...", default=None,
+                   help="comma-separated controller presets (default: every registered one)")
+    p.add_argument("--seeds", metavar="N", type=int, default=None,
+                   help="Monte Carlo runs per cell (default: the mode's)")
+    p.add_argument("--scheduler", default="processes",
+                   help="processes | threads | synchronous | tcp://host:port "
+                        "(default %(default)s)")
+    p.add_argument("--workers", metavar="N", type=int, default=None,
+                   help="local worker processes (default: all cores)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.set_defaults(func=_main)
+
+
+def mode_from_args(args: argparse.Namespace) -> Mode:
+    mode = QUICK if args.quick else FULL
+    if args.seeds is not None:
+        if isinstance(args.seeds, bool) or args.seeds < 1:
+            raise ConfigError("--seeds", args.seeds, "an integer >= 1")
+        mode = replace(mode, seeds=int(args.seeds))
+    return mode
+
+
+def _main(args: argparse.Namespace) -> int:
+    arms = parse_names(args.arms, list(_arm_registry()), "--arms")
+    scenarios = parse_names(args.scenarios, list(suite_scenarios()), "--scenarios")
+    controllers = parse_names(args.controllers, list(presets()), "--controllers")
+    mode = mode_from_args(args)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", args.workers, "an integer >= 1")
+    doc = run_suite(args.out, arms=arms, scenarios=scenarios, controllers=controllers,
+                    mode=mode, scheduler=args.scheduler, workers=args.workers,
+                    progress=not args.no_progress)
+    ok = sum(bool(r["success"]) for r in doc["runs"])
+    print(f"nsmc suite: {doc['n_runs']} runs ({doc['n_run_now']} run now), {ok} successful, "
+          f"{len(doc['not_applicable'])} cells not applicable, {doc['wall_time_s']:.1f} s; "
+          f"wrote {args.out}/leaderboard.md")
+    return 0

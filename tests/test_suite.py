@@ -1,0 +1,242 @@
+"""``nsmc suite``: the contract it keeps.
+
+- the grid is arm x scenario x controller x seed; cells a scenario or a sizing rule
+  cannot serve are reported as not applicable with the reason, never crash;
+- suite.csv and suite.json hold one row per run and joint with the issue's fields and
+  each run's exact config; the saved runs recompute every metric of the rows, and a
+  recorded config re-simulated gives the saved run;
+- a killed suite resumes: the runs missing are run, none twice, the others untouched;
+- the leaderboard's ranking is the order of the median joint-RMS over the seeds,
+  recomputed here from suite.csv alone;
+- unknown arms, scenarios, controllers and bad counts: exit 2, one line.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from nsmc.cli import main
+from nsmc.experiments.suite import (
+    COLUMNS,
+    Mode,
+    arm_context,
+    plan,
+    run_done,
+    run_suite,
+)
+from nsmc.experiments.suite_scenarios import (
+    MultiSineDisturbance,
+    StepDisturbance,
+    initial_error,
+    suite_scenario,
+)
+from nsmc.metrics import MetricContext, evaluate
+from nsmc.sim import SimulationResult
+
+pytest.importorskip("dask")
+pytest.importorskip("pinocchio")
+
+#: tiny runs: one reference cycle (slotine_li: 1 s, paper: 4 s), two seeds
+TINY = Mode("test", seeds=2, cycles=1, min_duration=0.0, cycles_model_arms=1)
+ARMS = ["slotine_li", "paper"]
+SCENARIOS = ["nominal", "step_disturbance"]
+CONTROLLERS = ["pd", "nsmc_recommended"]
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    out = tmp_path_factory.mktemp("suite") / "out"
+    doc = run_suite(out, arms=ARMS, scenarios=SCENARIOS, controllers=CONTROLLERS, mode=TINY,
+                    scheduler="synchronous", progress=False)
+    return out, doc
+
+
+def _csv(out):
+    with open(out / "suite.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_csv_and_json_have_a_row_per_run_and_joint_with_the_config(small):
+    out, doc = small
+    n_runs = len(ARMS) * len(SCENARIOS) * len(CONTROLLERS) * TINY.seeds
+    assert doc["n_runs"] == n_runs == doc["n_run_now"]
+    rows = _csv(out)
+    assert len(rows) == 2 * n_runs  # two joints per arm
+    need = {"arm", "scenario", "controller", "seed", "joint", "success", "rms_error",
+            "worst_cycle_rms", "max_abs_error", "chattering_index", "saturation_fraction",
+            "control_rms"}
+    assert need <= set(rows[0])
+    suite = json.loads((out / "suite.json").read_text())
+    assert len(suite["rows"]) == len(rows)
+    assert {(r["run_id"], r["joint"]) for r in suite["rows"]} == \
+        {(r["run_id"], int(r["joint"])) for r in rows}
+    for r in suite["runs"]:
+        cfg = r["config"]
+        assert cfg["arm"] == r["arm"] and cfg["controller"] == r["controller"]
+        assert cfg["options"]["noise_seed"] == r["seed"] == cfg["seed"]
+        assert len(cfg["initial_error"]) == 2 and cfg["controller_params"]
+    # the step scenario records its per-arm magnitude, scaled from the arm's peak torque
+    step = next(r for r in suite["runs"] if r["scenario"] == "step_disturbance")
+    peak = suite["arms"][step["arm"]]["peak_torque"]
+    assert step["config"]["scenario_setup"]["amplitude_Nm"] == pytest.approx(
+        [0.2 * p for p in peak], rel=1e-3)
+    assert all(r["success"] for r in suite["runs"])
+    assert all(math.isfinite(float(r["rms_error"])) for r in rows)
+
+
+def test_saved_runs_recompute_the_rows(small):
+    out, doc = small
+    runs = doc["runs"]
+    for r in runs[:: max(1, len(runs) // 5)]:  # a sample across arms and scenarios
+        res = SimulationResult.load(out / "runs" / f"{r['id']}.npz")
+        period = arm_context(r["arm"], TINY).period
+        ctx = MetricContext(window=tuple(r["window"]), tau_max=np.asarray(r["tau_max"]),
+                            period=period)
+        values = evaluate(res, ctx, names=["rms_error", "max_abs_error", "chattering_index",
+                                           "saturation_fraction", "control_rms"])
+        point = json.loads((out / "points" / f"{r['id']}.json").read_text())
+        for name, v in values.items():
+            np.testing.assert_allclose(v, point["metrics"][name], rtol=1e-12, atol=0,
+                                       err_msg=f"{r['id']} {name}")
+
+
+def test_a_recorded_config_resimulated_gives_the_saved_run(small):
+    """The batch of the compiled engine and a single run of the recorded config agree."""
+    from nsmc.controllers.registry import build_controller
+    from nsmc.plants.arms import arm
+    from nsmc.sim import SimOptions, simulate
+
+    out, doc = small
+    r = next(x for x in doc["runs"] if x["controller"] == "nsmc_recommended"
+             and x["scenario"] == "step_disturbance" and x["seed"] == 1)
+    assert r["executed_as"] == "batch"
+    cfg = r["config"]
+    a = arm(cfg["arm"])
+    plant, ref = a.make_plant(), a.make_reference()
+    opts = {k: v for k, v in cfg["options"].items()
+            if k not in ("disturbance", "change_time", "change_plant")}
+    setup = suite_scenario(cfg["scenario"]).apply(arm_context(cfg["arm"], TINY))
+    c = build_controller(cfg["controller"], plant, opts["Ts"], reference=ref)
+    again = simulate(plant, c, ref, cfg["duration"], initial_error=cfg["initial_error"],
+                     seed=cfg["seed"], options=SimOptions(
+                         **opts, disturbance=setup.options["disturbance"]))
+    saved = SimulationResult.load(out / "runs" / f"{r['id']}.npz")
+    np.testing.assert_allclose(again.q, saved.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(again.u, saved.u, rtol=0, atol=1e-9)
+
+
+def test_the_leaderboard_order_is_the_median_rms_from_the_csv(small):
+    out, _ = small
+    per_run: dict[tuple[str, str, str, str], list[float]] = {}
+    for row in _csv(out):
+        per_run.setdefault((row["arm"], row["scenario"], row["controller"], row["seed"]),
+                           []).append(float(row["rms_error"]))
+    cells: dict[tuple[str, str], dict[str, list[float]]] = {}
+    for (a, s, c, _), v in per_run.items():
+        cells.setdefault((a, s), {}).setdefault(c, []).append(
+            math.sqrt(sum(x * x for x in v) / len(v)))
+    text = (out / "leaderboard.md").read_text()
+    for (a, s), by in cells.items():
+        order = sorted(by, key=lambda c: float(np.median(by[c])))
+        section = text.split(f"### {a} / {s}\n")[1].split("###")[0]
+        ranked = [line.split("|")[2].strip().strip("*`").split("`")[0]
+                  for line in section.splitlines() if line.startswith("| 1 ")
+                  or line.startswith("| 2 ")]
+        assert ranked == order, (a, s)
+        best = float(np.median(by[order[0]]))
+        assert f"| {best:.3g} |" in section
+    assert "What NSMC (`nsmc_recommended`) wins and loses" in text
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert len(figures) == 4 * len(ARMS)
+
+
+def test_a_killed_suite_resumes_exactly(tmp_path):
+    """SIGKILL mid-run: the resumed suite runs only the runs without files, none twice;
+    the finished runs' files are not rewritten."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "nsmc.cli", "suite", "--arms", "slotine_li",
+           "--scenarios", "nominal,delay,ts_5ms,multisine_disturbance", "--controllers",
+           "pd,smc_model_free,super_twisting,slotine_li", "--seeds", "2", "--quick",
+           "--scheduler", "synchronous", "--no-progress", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    points = out / "points"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and len(list(points.glob("*.json"))) < 3:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {p.name: p.stat().st_mtime_ns for p in points.glob("*.json")}
+    assert 3 <= len(before) < 32, "the kill came too late to test anything"
+    doc = run_suite(out, arms=["slotine_li"],
+                    scenarios=["nominal", "delay", "ts_5ms", "multisine_disturbance"],
+                    controllers=["pd", "smc_model_free", "super_twisting", "slotine_li"],
+                    mode=Mode("quick", seeds=2, cycles=2, min_duration=0.0, cycles_model_arms=0.5),
+                    scheduler="synchronous", progress=False, figures=False)
+    assert doc["n_runs"] == 32
+    assert doc["n_run_now"] == 32 - len(before)
+    assert len(list(points.glob("*.json"))) == 32
+    assert len(list((out / "runs").glob("*.npz"))) == 32
+    assert not list(points.glob(".tmp-*")) or all(  # a temp file the kill left is ignored
+        not p.name.endswith(".json") for p in points.glob(".tmp-*"))
+    after = {p.name: p.stat().st_mtime_ns for p in points.glob("*.json")}
+    assert all(after[n] == t for n, t in before.items())
+    ids = [r["id"] for r in doc["runs"]]
+    assert len(ids) == len(set(ids)) == 32
+    assert all(run_done(out, i) for i in ids)
+
+
+def test_not_applicable_cells_name_their_reason(tmp_path):
+    """The Slotine-Li arm has no friction: friction_x2 is not applicable to it; a
+    model-only scenario is run by model-based controllers only."""
+    p = plan(["slotine_li"], ["friction_x2", "model_plus30"], ["pd", "computed_torque"],
+             TINY)
+    reasons = {(n["scenario"], n["controller"]): n["reason"] for n in p.not_applicable}
+    assert "no friction" in reasons[("friction_x2", "pd")]
+    assert "nominal run stands" in reasons[("model_plus30", "pd")]
+    assert [(c["scenario"], c["controller"]) for c in p.cells] == \
+        [("model_plus30", "computed_torque")]
+
+
+def test_disturbances_and_initial_errors():
+    d = MultiSineDisturbance([1.0, 0.5])
+    for t in (0.0, 0.3, 2.0):
+        np.testing.assert_allclose(d(t), np.array([1.0, 0.5]) * (
+            2 + 2 * math.sin(3 * t) + math.sin(5 * t)), rtol=1e-15)
+    s = StepDisturbance([2.0, 1.0], start=1.5)
+    assert np.all(s(1.49) == 0) and np.all(s(1.5) == [2.0, 1.0])
+    e = np.stack([initial_error(sd, 7) for sd in range(50)])
+    assert np.all(np.abs(e) <= 0.1) and len({tuple(x) for x in e}) == 50
+    np.testing.assert_array_equal(initial_error(3, 7), initial_error(3, 7))
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--arms", "nope"], "--arms"),
+    (["--scenarios", "nominal,earthquake"], "--scenarios"),
+    (["--controllers", "pd,magic"], "--controllers"),
+    (["--seeds", "0"], "--seeds"),
+    (["--workers", "0"], "--workers"),
+    (["--scheduler", "nowhere"], "--scheduler"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, field):
+    out = tmp_path / "o"
+    code = main(["suite", "--out", str(out), "--no-progress", *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and field in err[0], err
+    assert not out.exists()
+
+
+def test_columns_are_registered_metrics():
+    from nsmc.metrics import METRICS
+
+    assert set(COLUMNS.values()) <= set(METRICS)
