@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .. import metrics as mt
+from ..cli_format import HelpFormatter
 from ..controllers import NSMC
 from ..errors import ConfigError
 from ..io import atomic_write_text
@@ -184,8 +185,8 @@ def _main(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     p = sub.add_parser("any-arm", help="the recommended NSMC on every standard arm against "
-                       "its model-free twin", description=__doc__.replace("``", ""),
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+                       "its model-free twin", description=__doc__,
+                       formatter_class=HelpFormatter)
     p.add_argument("--arms", default=None, help="comma-separated arm names (default: all)")
     p.add_argument("--cycles", type=int, default=10, help="reference cycles per run "
                    "(default %(default)s)")
