@@ -14,7 +14,13 @@ as the simulator does. Commands:
 * with ``sim.delay = true`` it is applied from tick k+1 over the whole period (a
   robot that latches commands at its tick, as Franka's FCI and UR's RTDE do);
 * a command that arrives after tick k+1 is *late*: counted, not applied (it answers
-  an old state); a period with no command by its end is *missed*;
+  an old state); a period with no command by its end is *missed*; the round trip
+  (state sent -> its command received, kernel arrival time) is logged for every
+  command, late ones included;
+* if this process itself wakes more than half a period after a tick (descheduled on
+  a busy machine), the schedule restarts from that moment (counted as
+  ``robot_overruns``) instead of sending a burst of states whose deadlines have
+  passed, which a real robot's clock would not do;
 * after ``brake_after`` missed periods in a row, or a STOP command, the robot
   *brakes*: zero torque plus viscous damping (torque -D q', D = 0.1 s x tau_max, at
   most 10 N m s/rad per joint where tau_max is infinite), clipped to tau_max; its state
@@ -211,7 +217,8 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
     rows = N + 1
     log = {k: np.zeros((rows, m)) for k in ("q", "dq", "q_meas", "dq_meas", "u")}
     u_cmd = np.full((rows, m), np.nan)
-    rtt_ns = np.full(rows, -1, dtype=np.int64)
+    rtt_ns = np.full(rows, -1, dtype=np.int64)  # state sent -> its command received
+    sent_at = np.zeros(rows, dtype=np.int64)
     on_time = np.zeros(rows, dtype=bool)
     braked = np.zeros(rows, dtype=bool)
     tick_late_ns = np.zeros(rows, dtype=np.int64)
@@ -272,7 +279,7 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                     overruns += 1
                 # read before sending: on loopback the answer can arrive before sendto
                 # returns to this process
-                sent_ns = time.time_ns()
+                sent_at[min(k, rows - 1)] = time.time_ns()
                 if peer is not None:
                     sock.sendto(packet, peer)
                 if end:
@@ -309,6 +316,9 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                         counters.bad["sequence"] += 1
                         continue
                     counters.received += 1
+                    answered = k + ahead
+                    if 0 <= answered < rows and rtt_ns[answered] < 0:  # late ones too
+                        rtt_ns[answered] = arrival - sent_at[answered]
                     if ahead < 0 or arrival > deadline_ns:  # answers an old state, or
                         late += 1  # came after its tick
                         continue
@@ -316,7 +326,6 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                         continue
                     got = True
                     on_time[k] = True
-                    rtt_ns[k] = arrival - sent_ns
                     u_cmd[k] = cmd.tau
                     if cmd.flags & COMMAND_STOP and not braking:
                         braking, k_brake, brake_reason = True, k, STOP_REASON
