@@ -797,12 +797,19 @@ def recommended_sizing(plant: Any, reference: Any = None,
     return kw
 
 
+class _PaperArmLimits:
+    """What a sizing rule reads of the paper arm (its joint count and torque limits),
+    without importing a plant into the controllers."""
+
+    n_joints = 2
+    tau_max = PAPER_TAU_MAX
+
+
 def _paper_task(reference: Any) -> tuple[Any, Any]:
-    """The paper arm and (unless given) the paper's reference."""
-    from ..plants.two_link import TwoLinkArm
+    """The paper arm's limits and (unless given) the paper's reference."""
     from ..trajectories import paper_reference
 
-    return TwoLinkArm.paper(), (reference if reference is not None else paper_reference())
+    return _PaperArmLimits(), (reference if reference is not None else paper_reference())
 
 
 # --------------------------------------------------------------------------------------
