@@ -316,6 +316,8 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                         counters.bad["sequence"] += 1
                         continue
                     counters.received += 1
+                    if cmd.flags & COMMAND_STOP and not braking:  # whatever it answers
+                        braking, k_brake, brake_reason = True, k, STOP_REASON
                     answered = k + ahead
                     if 0 <= answered < rows and rtt_ns[answered] < 0:  # late ones too
                         rtt_ns[answered] = arrival - sent_at[answered]
@@ -327,8 +329,6 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                     got = True
                     on_time[k] = True
                     u_cmd[k] = cmd.tau
-                    if cmd.flags & COMMAND_STOP and not braking:
-                        braking, k_brake, brake_reason = True, k, STOP_REASON
                     if braking:
                         continue
                     plant.clip(cmd.tau, fresh)

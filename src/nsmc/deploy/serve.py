@@ -268,7 +268,7 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
     compute = np.zeros(N, dtype=np.int64)
     period_ns = int(round(Ts * 1e9))
     watchdog_s = opts.watchdog_periods * Ts
-    misses = trips = 0
+    misses = trips = last_sequence = 0
     n = 0
     reason = ""
     x_last = np.zeros(2 * m)
@@ -333,11 +333,12 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
                              rec["u_cmd"], rec_diag)
                 x_last[:m] = q
                 x_last[m:] = dq
+                last_sequence = st.sequence
                 n += 1
     except KeyboardInterrupt:
         reason = "interrupted"
         if n:
-            _stop(robot, 0, u)
+            _stop(robot, last_sequence, u)
     except TimeoutError:  # no contact: nothing ran, nothing to write
         robot.close()
         raise
