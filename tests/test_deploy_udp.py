@@ -338,6 +338,7 @@ def test_robot_killed_serve_stops_on_its_watchdog_and_keeps_its_log(config, tmp_
     assert len(lines) == 1 and "watchdog" in lines[0] and "3 periods" in lines[0], out + err
     stats = json.loads((tmp_path / "serve" / "rt_stats.json").read_text())
     assert stats["watchdog_trips"] == 1 and stats["watchdog_periods"] == 3
+    assert stats["watchdog_silence_ms"] >= 3 * TS * 1e3  # it waited its 3 periods
     served = SimulationResult.load(tmp_path / "serve" / "runs" / "paper_arm.npz")
     assert served.t.size == stats["cycles"] > 0
     assert not served.success and "watchdog" in served.message

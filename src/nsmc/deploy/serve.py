@@ -268,7 +268,7 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
     compute = np.zeros(N, dtype=np.int64)
     period_ns = int(round(Ts * 1e9))
     watchdog_s = opts.watchdog_periods * Ts
-    misses = trips = last_sequence = 0
+    misses = trips = last_sequence = last_arrival = silence_ns = 0
     n = 0
     reason = ""
     x_last = np.zeros(2 * m)
@@ -283,6 +283,7 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
                 st = robot.read_state(watchdog_s)
                 if st is None:
                     trips += 1
+                    silence_ns = time.time_ns() - last_arrival
                     reason = (f"watchdog: no state from the robot for {opts.watchdog_periods} "
                               f"periods ({watchdog_s * 1e3:g} ms)")
                     break
@@ -334,6 +335,7 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
                 x_last[:m] = q
                 x_last[m:] = dq
                 last_sequence = st.sequence
+                last_arrival = st.arrival_ns
                 n += 1
     except KeyboardInterrupt:
         reason = "interrupted"
@@ -357,6 +359,8 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
         "lost_packets": link["lost_packets"], "bad_packets": link["bad_packets"],
         "bad_by_reason": link["bad_by_reason"], "watchdog_trips": trips,
         "watchdog_periods": opts.watchdog_periods,
+        # from the last state's arrival to the watchdog's stop
+        "watchdog_silence_ms": silence_ns / 1e6 if trips and last_arrival else None,
         "latency_us": summary_us(latency[:n]), "compute_us": summary_us(compute[:n]),
         "envelope": {"q_low": q_low, "q_high": q_high, "dq_limit": dq_limit},
         "stop_reason": reason,
