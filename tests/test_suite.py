@@ -240,3 +240,18 @@ def test_columns_are_registered_metrics():
     from nsmc.metrics import METRICS
 
     assert set(COLUMNS.values()) <= set(METRICS)
+
+
+def test_the_docs_block_takes_the_leaderboard_verbatim(small):
+    from nsmc.experiments.suite_report import BEGIN, END, insert_leaderboard
+
+    out, _ = small
+    board = (out / "leaderboard.md").read_text()
+    doc = f"# Title\n\nintro\n\n{BEGIN}\nold text\n{END}\n\nafter\n"
+    new = insert_leaderboard(board, doc)
+    assert "old text" not in new and new.startswith("# Title") and new.endswith("after\n")
+    block = new.split(BEGIN)[1].split(END)[0]
+    assert "## nsmc suite leaderboard" in block and "\n# " not in block
+    assert "### Summary of ranks" in block and "figures/" not in block
+    with pytest.raises(ValueError):
+        insert_leaderboard(board, "no markers")

@@ -42,7 +42,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -186,11 +186,26 @@ def _build(ctx: ArmContext, setup: ScenarioSetup, controller: str) -> Any:
 
 
 # --- planning ------------------------------------------------------------------------
-def run_id(arm: str, scenario: str, controller: str, seed: int, duration: float) -> str:
-    """The file name of one run: its coordinates and a hash of what defines it."""
-    key = json.dumps([arm, scenario, controller, seed, duration, __version__])
-    digest = hashlib.sha256(key.encode()).hexdigest()[:8]
-    return f"{arm}.{scenario}.{controller}.s{seed}.{digest}"
+def run_config(ctx: ArmContext, setup: ScenarioSetup, scenario: str, controller_name: str,
+               seed: int, controller: Any) -> dict[str, Any]:
+    """Everything that defines one run, as JSON data (recorded with it, and hashed into
+    its id: a changed sizing rule, option or magnitude is a new run)."""
+    return to_jsonable({
+        "arm": ctx.name, "scenario": scenario, "controller": controller_name,
+        "seed": seed, "initial_error": initial_error(seed, int(ctx.plant.n_joints)),
+        "duration": ctx.duration, "scenario_setup": setup.describe,
+        "nominal_scale": setup.nominal_scale, "options": _options(ctx, setup, seed).to_dict(),
+        "controller_params": {k: v for k, v in controller.get_params().items()
+                              if k != "nominal"},
+        "nsmc_version": __version__})
+
+
+def run_id(config: dict[str, Any]) -> str:
+    """The file name of one run: its coordinates and a hash of its config."""
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"))
+    digest = hashlib.sha256(text.encode()).hexdigest()[:10]
+    return f"{config['arm']}.{config['scenario']}.{config['controller']}.s{config['seed']}." \
+           f"{digest}"
 
 
 def parse_names(value: str | None, known: Sequence[str], option: str) -> list[str]:
@@ -220,11 +235,12 @@ def plan(arms: Sequence[str], scenarios: Sequence[str], controllers: Sequence[st
             "tau_max": np.asarray(ctx.plant.tau_max, float).tolist(),
             "peak_torque": ctx.peak_torque.tolist(), "engine":
                 "compiled" if compiled_arm(ctx.plant) else "python",
-            "joint_names": _joint_names(ctx.plant)}
+            "joint_names": _joint_names(ctx.plant), "setups": {}}
         for s in scenarios:
             sc = suite_scenario(s)
             try:
                 setup = sc.apply(ctx)
+                arm_info[a]["setups"][s] = to_jsonable(setup.describe)
             except NotApplicable as exc:
                 na += [{"arm": a, "scenario": s, "controller": c, "reason": str(exc)}
                        for c in controllers]
@@ -243,7 +259,7 @@ def plan(arms: Sequence[str], scenarios: Sequence[str], controllers: Sequence[st
                 seeds = list(range(mode.seeds))
                 cells.append({
                     "arm": a, "scenario": s, "controller": c, "seeds": seeds,
-                    "ids": [run_id(a, s, c, sd, ctx.duration) for sd in seeds],
+                    "ids": [run_id(run_config(ctx, setup, s, c, sd, built)) for sd in seeds],
                     "needs_model": bool(built.needs_model)})
     return Plan(cells, na, arm_info,
                 {s: {"description": suite_scenario(s).description,
@@ -259,36 +275,28 @@ def _joint_names(plant: Any) -> list[str]:
 
 # --- one cell (a Dask task) ----------------------------------------------------------
 def _scenario(ctx: ArmContext, setup: ScenarioSetup, cell: dict[str, Any], seed: int,
-              controller: Any) -> Scenario:
-    m = int(ctx.plant.n_joints)
-    opts = _options(ctx, setup, seed)
-    e0 = initial_error(seed, m)
-    config = {
-        "arm": ctx.name, "scenario": cell["scenario"], "controller": cell["controller"],
-        "seed": seed, "initial_error": e0, "duration": ctx.duration,
-        "scenario_setup": setup.describe, "nominal_scale": setup.nominal_scale,
-        "options": opts.to_dict(),
-        "controller_params": {k: v for k, v in controller.get_params().items()
-                              if k != "nominal"},
-    }
-    return Scenario(name=run_id(ctx.name, cell["scenario"], cell["controller"], seed,
-                                ctx.duration),
-                    plant=ctx.plant, controller=controller, reference=ctx.reference,
-                    options=opts, duration=ctx.duration, seed=seed, initial_error=e0,
-                    config=to_jsonable(config), label=cell["controller"])
+              rid: str) -> Scenario:
+    controller = _build(ctx, setup, cell["controller"])
+    config = run_config(ctx, setup, cell["scenario"], cell["controller"], seed, controller)
+    if run_id(config) != rid:  # the worker must build what the plan named
+        raise RuntimeError(f"run {rid}: the worker built another config ({run_id(config)})")
+    return Scenario(name=rid, plant=ctx.plant, controller=controller,
+                    reference=ctx.reference, options=_options(ctx, setup, seed),
+                    duration=ctx.duration, seed=seed,
+                    initial_error=np.asarray(config["initial_error"], float), config=config,
+                    label=cell["controller"])
 
 
 def run_cell(cell: dict[str, Any], mode: Mode, out_dir: str) -> int:
     """Run the seeds of ``cell`` whose files are missing; returns how many ran."""
     out = Path(out_dir)
-    todo = [sd for sd, i in zip(cell["seeds"], cell["ids"], strict=True)
+    todo = [(sd, i) for sd, i in zip(cell["seeds"], cell["ids"], strict=True)
             if not run_done(out, i)]
     if not todo:
         return 0
     ctx = arm_context(cell["arm"], mode)
     setup = suite_scenario(cell["scenario"]).apply(ctx)
-    scenarios = [_scenario(ctx, setup, cell, sd, _build(ctx, setup, cell["controller"]))
-                 for sd in todo]
+    scenarios = [_scenario(ctx, setup, cell, sd, rid) for sd, rid in todo]
     t0 = time.perf_counter()
     results = _run_batch(scenarios) if compiled_arm(ctx.plant) else None
     if results is not None:
@@ -309,7 +317,7 @@ def _run_batch(scenarios: list[Scenario]) -> list[SimulationResult] | None:
     first = scenarios[0]
     opts = replace(first.options, noise_seed=0)  # the batch seeds each run's noise itself
     try:
-        batch = simulate_batch(first.plant, [sc.controller for sc in scenarios],
+        batch = simulate_batch(cast(Any, first.plant), [sc.controller for sc in scenarios],
                                first.reference, first.duration, options=opts,
                                initial_errors=np.stack([sc.initial_error for sc in scenarios]),
                                seeds=[sc.seed for sc in scenarios])

@@ -14,7 +14,7 @@ import matplotlib
 import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
-from matplotlib.ticker import NullFormatter
+from matplotlib.ticker import MaxNLocator, NullFormatter
 
 from ..figures import FIGURES, FigureContext, figure_group, register_figure
 from ..io import atomic_path
@@ -227,7 +227,7 @@ def fig_learning(ctx: FigureContext) -> Figure | None:
     ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("reference cycle")
     ax.set_ylabel("cycle RMS e (rad)")
-    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     ax.set_title(f"{arm}: learning curves ({first} scenario, median over seeds)")

@@ -135,10 +135,11 @@ def rank_summary(plan: Any, ranks: dict[tuple[str, str], list[tuple[str, dict[st
         for i, (c, _, borrowed) in enumerate(entries, start=1):
             if not borrowed:
                 by[c].append(i)
-    rows = [{"controller": c, "cells": len(r), "mean_rank": float(np.mean(r)),
-             "median_rank": float(np.median(r)), "firsts": sum(x == 1 for x in r),
-             "of": [len(ranks[k]) for k in ranks]} for c, r in by.items() if r]
-    rows.sort(key=lambda x: x["mean_rank"])
+    rows: list[dict[str, Any]] = [
+        {"controller": c, "cells": len(r), "mean_rank": float(np.mean(r)),
+         "median_rank": float(np.median(r)), "firsts": sum(x == 1 for x in r)}
+        for c, r in by.items() if r]
+    rows.sort(key=lambda x: float(x["mean_rank"]))
     return rows
 
 
@@ -213,7 +214,20 @@ def leaderboard_markdown(plan: Any, runs: Sequence[dict[str, Any]],
              f"fraction of samples at the limit; worst cycle = the largest per-cycle RMS "
              f"error after the first 3 cycles (- with fewer cycles). Controllers are ranked "
              f"by median RMS e over the seeds (IQR: interquartile range).", ""]
-    lines += ["## Summary of ranks", "",
+    lines += ["## Arms", "",
+              "| arm | Ts (ms) | period (s) | run (s) | engine | torque limits (N m) | "
+              "peak reference torque (N m) |", "|---|---:|---:|---:|---|---|---|"]
+    for arm, info in plan.arms.items():
+        lines.append(f"| {arm} | {info['Ts'] * 1e3:g} | {info['period']:.4g} | "
+                     f"{info['duration']:.4g} | {info['engine']} | "
+                     f"{', '.join(fmt(x) for x in info['tau_max'])} | "
+                     f"{', '.join(fmt(x) for x in info['peak_torque'])} |")
+    lines += ["", "## Scenarios", "", "| scenario | what changes |", "|---|---|"]
+    for sc, info in plan.scenarios.items():
+        only = " (model-based controllers only; the others' nominal runs stand for it)" \
+            if info["model_only"] else ""
+        lines.append(f"| `{sc}` | {info['description']}{only} |")
+    lines += ["", "## Summary of ranks", "",
               "| controller | cells | mean rank | median rank | firsts |",
               "|---|---:|---:|---:|---:|"]
     for row in rank_summary(plan, ranks):
@@ -239,10 +253,13 @@ def leaderboard_markdown(plan: Any, runs: Sequence[dict[str, Any]],
                   f"{info['duration']:g} s per run ({info['engine']} engine); torque limits "
                   f"{', '.join(fmt(x) for x in info['tau_max'])} N m."]
         for sc in plan.scenarios:
-            entries = ranks.get((arm, sc))
+            ranked = ranks.get((arm, sc))
             lines += ["", f"### {arm} / {sc}", ""]
-            if entries:
-                lines += _cell_table(entries)
+            setup = info.get("setups", {}).get(sc)
+            if setup:
+                lines += ["Setup: " + ", ".join(f"{k} = {v}" for k, v in setup.items()), ""]
+            if ranked:
+                lines += _cell_table(ranked)
             na = [n for n in plan.not_applicable if n["arm"] == arm and n["scenario"] == sc
                   and not n.get("same_as")]
             if na:
@@ -260,3 +277,44 @@ def _dedupe(na: list[dict[str, Any]]) -> list[dict[str, Any]]:
     if len(reasons) == 1 and len(na) > 1:
         return [{"controller": "every controller", "reason": na[0]["reason"]}]
     return na
+
+
+BEGIN = "<!-- leaderboard: begin (generated; do not edit by hand) -->"
+END = "<!-- leaderboard: end -->"
+
+
+def insert_leaderboard(leaderboard: str, doc: str) -> str:
+    """``doc`` with the text between its :data:`BEGIN` and :data:`END` markers replaced
+    by ``leaderboard``: its headings one level down, without its list of figures (links
+    into the suite's output folder)."""
+    if BEGIN not in doc or END not in doc:
+        raise ValueError(f"the document has no {BEGIN!r} ... {END!r} block")
+    text = leaderboard.strip().split("\n## Figures\n")[0].strip()
+    body = "\n".join("#" + line if line.startswith("#") else line
+                     for line in text.splitlines())
+    head, rest = doc.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{BEGIN}\n{body}\n{END}{tail}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m nsmc.experiments.suite_report LEADERBOARD.md DOC.md``: put the
+    leaderboard into the document's generated block."""
+    import sys
+    from pathlib import Path
+
+    from ..io import atomic_write_text
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    if len(args) != 2:
+        print("usage: python -m nsmc.experiments.suite_report LEADERBOARD.md DOC.md",
+              file=sys.stderr)
+        return 2
+    board, doc = Path(args[0]), Path(args[1])
+    atomic_write_text(doc, insert_leaderboard(board.read_text("utf-8"),
+                                              doc.read_text("utf-8")))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
