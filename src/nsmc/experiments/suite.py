@@ -521,7 +521,12 @@ def write_outputs(p: Plan, out: Path, *, n_run_now: int, wall_s: float, figures:
 def register(sub: Any) -> None:
     p = sub.add_parser("suite", help="benchmark every controller on the standard arms and "
                                      "scenarios (Monte Carlo, Dask, resumable)",
-                       description=__doc__.split("\n\n")[0])
+                       description="Run every registered controller preset on the standard "
+                                   "arms under every registered fault scenario, over N seeds "
+                                   "(initial error, learned state, sensor noise), on Dask; "
+                                   "resumable (one file per run). Writes suite.csv, suite.json, "
+                                   "leaderboard.md, figures/ and the runs (runs/*.npz) into "
+                                   "the output folder.")
     p.add_argument("--quick", action="store_true",
                    help=f"{QUICK.seeds} seed per cell, {QUICK.cycles} reference cycles "
                         f"({QUICK.cycles_model_arms:g} on the Pinocchio arms) instead of "
