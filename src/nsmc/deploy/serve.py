@@ -268,6 +268,7 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
     compute = np.zeros(N, dtype=np.int64)
     period_ns = int(round(Ts * 1e9))
     watchdog_s = opts.watchdog_periods * Ts
+    watchdog_ns = opts.watchdog_periods * period_ns
     misses = trips = last_sequence = last_arrival = silence_ns = 0
     n = 0
     reason = ""
@@ -280,7 +281,10 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
             robot.connect(opts.connect_timeout)
             wall0 = time.perf_counter()
             while True:
-                st = robot.read_state(watchdog_s)
+                # silence counted from the last state's arrival, not from this wait
+                wait = (watchdog_s if not last_arrival else
+                        (last_arrival + watchdog_ns - time.time_ns()) / 1e9)
+                st = robot.read_state(max(wait, 0.0))
                 if st is None:
                     trips += 1
                     silence_ns = time.time_ns() - last_arrival
