@@ -255,3 +255,34 @@ def test_the_docs_block_takes_the_leaderboard_verbatim(small):
     assert "### Summary of ranks" in block and "figures/" not in block
     with pytest.raises(ValueError):
         insert_leaderboard(board, "no markers")
+
+
+def test_a_distributed_scheduler_gives_the_same_rows(small, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    out, doc = small
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        res = run_suite(tmp_path / "d", arms=["slotine_li"], scenarios=SCENARIOS,
+                        controllers=CONTROLLERS, mode=TINY,
+                        scheduler=cluster.scheduler_address, progress=True, figures=False)
+    assert res["n_runs"] == res["n_run_now"] == 8
+    mine = {r["id"]: r for r in res["runs"]}
+    for r in doc["runs"]:
+        if r["id"] in mine:
+            assert json.loads((tmp_path / "d" / "points" / f"{r['id']}.json").read_text()
+                              )["metrics"] == json.loads(
+                (out / "points" / f"{r['id']}.json").read_text())["metrics"]
+    assert len(mine) == 8 and all(i in {r["id"] for r in doc["runs"]} for i in mine)
+
+
+def test_a_damaged_point_file_is_run_again(tmp_path):
+    kw = dict(arms=["slotine_li"], scenarios=["nominal"], controllers=["pd"], mode=TINY,
+              scheduler="synchronous", progress=False, figures=False)
+    first = run_suite(tmp_path / "s", **kw)
+    files = sorted((tmp_path / "s" / "points").glob("*.json"))
+    sound = files[1].read_text()
+    files[0].write_text('{"id": ')
+    again = run_suite(tmp_path / "s", **kw)
+    assert again["n_run_now"] == 1 and again["n_runs"] == 2
+    assert files[1].read_text() == sound
+    assert again["rows"] == first["rows"]
