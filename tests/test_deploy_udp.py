@@ -322,6 +322,87 @@ def test_garbage_packets_are_counted_and_tracking_is_as_good(config, tmp_path, s
     assert np.all(_rms(robot) <= 2.0 * _rms(simulated))
 
 
+def _hold(plant, x, tau, span, substeps):
+    """x after ``tau`` held for ``span`` s, in the fewest equal steps of at most
+    Ts / substeps (an independent transcription of what the robot documents)."""
+    m = plant.n_joints
+    if span <= 0.0:
+        return x
+    n = max(1, int(np.ceil(span / (TS / substeps) - 1e-9)))
+    q, dq = x[:m].copy(), x[m:].copy()
+    for _ in range(n):
+        q, dq = plant.advance(q, dq, np.asarray(tau, float), span / n)
+    return np.concatenate([q, dq])
+
+
+def _replay(log: SimulationResult, plant, substeps: int, delay: bool) -> float:
+    """Largest gap between the robot's logged states and the plant integrated from the
+    log's own torques and round trips, over the periods before any braking."""
+    x = np.hstack([log.q, log.dq])
+    u, on_time = log.u, log.diagnostics["on_time"]
+    stop = int(np.argmax(log.diagnostics["braking"])) if log.diagnostics["braking"].any() \
+        else len(x) - 1
+    gap = 0.0
+    for k in range(stop):
+        if delay or not on_time[k]:  # one torque over the whole period
+            nxt = _hold(plant, x[k], u[k], TS, substeps)
+        else:  # the previous torque until the command arrived, then the new one
+            delta = min(max(log.diagnostics["rtt_us"][k] * 1e-6, 0.0), TS)
+            before = u[k - 1] if k else np.zeros(plant.n_joints)
+            nxt = _hold(plant, _hold(plant, x[k], before, delta, substeps), u[k], TS - delta,
+                        substeps)
+        gap = max(gap, float(np.abs(nxt - x[k + 1]).max()))
+    return gap
+
+
+def test_robot_integrates_the_plant_between_ticks_with_commands_on_arrival(clean_run,
+                                                                          config):
+    log = SimulationResult.load(clean_run["dir"] / "robot" / "robot.npz")
+    sc = load_config(config)
+    assert log.diagnostics["on_time"].sum() > 0.9 * log.t.size
+    assert _replay(log, sc.plant, sc.options.substeps, delay=False) <= 1e-9
+
+
+def test_robot_with_delay_applies_each_command_from_the_next_tick(tmp_path):
+    """sim.delay = true: command k is in effect over period k+1 (whatever the timing)."""
+    from nsmc.deploy.robot_sim import RobotOptions, run_robot
+
+    cfg = tmp_path / "delayed.toml"
+    cfg.write_text(CONFIG.format(Ts=TS, duration=0.4).replace("substeps = 4\n",
+                                                              "substeps = 4\ndelay = true\n"))
+    sc = load_config(cfg)
+    ready = threading.Event()
+    where: dict = {}
+
+    def on_ready(address):
+        where["address"] = address
+        ready.set()
+
+    robot = threading.Thread(target=run_robot, args=(sc, ("127.0.0.1", 0), 0.4, tmp_path),
+                             kwargs={"options": RobotOptions(brake_after=10**6, wait=WAIT),
+                                     "on_ready": on_ready}, daemon=True)
+    robot.start()
+    assert ready.wait(WAIT)
+    bridge = UdpRobot(where["address"], 2)
+    bridge.connect(WAIT)
+    sent = {}
+    while True:
+        st = bridge.read_state(WAIT)
+        if st is None or st.flags & pk.STATE_END:
+            break
+        sent[st.sequence] = tau = np.array([20.0 * np.sin(5 * st.t), -5.0])
+        bridge.write_command(st.sequence, tau)
+    bridge.close()
+    robot.join(WAIT)
+    log = SimulationResult.load(tmp_path / "robot.npz")
+    on_time = log.diagnostics["on_time"]
+    for k in range(1, log.t.size - 1):
+        if on_time[k - 1]:
+            np.testing.assert_array_equal(log.u[k], sent[k - 1])
+    np.testing.assert_array_equal(log.u[0], 0.0)
+    assert _replay(log, sc.plant, sc.options.substeps, delay=True) <= 1e-12
+
+
 # --- faults ---------------------------------------------------------------------------------
 def test_robot_killed_serve_stops_on_its_watchdog_and_keeps_its_log(config, tmp_path):
     robot, port = _start_robot(config, tmp_path / "robot", "--duration", "60",
