@@ -99,7 +99,7 @@ def read_npz(path: str | os.PathLike, what: str) -> Iterator[Any]:
     allowed = f"an .npz file written by {what}"
     try:
         z = np.load(path, allow_pickle=False)
-    except ValueError:  # not a zip archive: numpy took it for a pickle
+    except (ValueError, EOFError):  # not a zip archive: numpy took it for a pickle
         raise ConfigError("path", os.fspath(path), f"{allowed} (this is not an .npz "
                                                    "archive)") from None
     with z:

@@ -198,6 +198,9 @@ class Controller(ABC):
         """(Re)initialise learned state from ``seed``; allocate the step buffers."""
         from .registry import spec_of
 
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)
+                                 or seed < 0):  # numpy's generators take these only
+            raise ConfigError("seed", seed, "an integer >= 0, or None")
         self.params_, self.state_ = self._build(seed)  # validates the hyperparameters
         m = int(self.n_joints)
         self.seed_ = seed

@@ -290,6 +290,9 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
             raise ConfigError("controller.n_joints", cfg["n_joints"],
                               f"{m} (the plant's joint count) or left out")
         del cfg["n_joints"]
+    if "Ts" in cfg:  # a sizing rule may compute with it before the controller checks it
+        cfg["Ts"] = _number(cfg, "Ts", Ts, "controller", f"the sample time sim.Ts = {Ts:g} s "
+                                                         "(or left out)")
     signature = inspect.signature(p.cls.__init__).parameters
     for k, v in list(cfg.items()):
         # lists of numbers become arrays; a list given for a string or flag option is
@@ -304,9 +307,6 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
     try:
         c = build_controller(kind, plant, Ts, reference=reference, **cfg)
         c.reset(0)  # validates hyperparameters now, with field names
-    except TypeError as exc:
-        raise ConfigError("controller", sorted(cfg), f"hyperparameters of {kind} ({exc})") \
-            from None
     except ConfigError as exc:
         # a controller names its fields "<its name>.<field>"; a config calls them
         # "controller.<field>"
@@ -314,7 +314,26 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
         if rest and head != "controller":
             raise ConfigError(f"controller.{rest}", exc.value, exc.allowed) from None
         raise
+    except (TypeError, ValueError) as exc:  # a sizing rule choked on a value
+        raise ConfigError("controller", sorted(cfg), f"hyperparameters of {kind} ({exc})") \
+            from None
+    # what runs is what the config says: a preset that fixes a key (the model-free
+    # twins fix their networks off) must not drop the config's value silently
+    params = c.get_params()
+    for k, v in cfg.items():
+        if k in params and not _same_value(params[k], v):
+            raise ConfigError(f"controller.{k}", v, f"left out: kind {kind!r} sets it "
+                                                    f"({k} = {params[k]!r})")
     return c
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    if isinstance(a, str | bool) or isinstance(b, str | bool):
+        return type(a) is type(b) and a == b
+    try:
+        return bool(np.array_equal(np.asarray(a, float), np.asarray(b, float), equal_nan=True))
+    except (TypeError, ValueError):
+        return bool(a == b)
 
 
 class _Disturbance:
@@ -419,6 +438,12 @@ def scenario_from_dict(cfg: dict[str, Any], base: Path = Path("."),
     if int(reference.n_joints) != m:
         raise ConfigError("reference", ref_cfg, f"a reference for {m} joints")
     controller = _controller(cfg.get("controller", {}), plant, options.Ts, reference)
+    Ts = controller.get_params().get("Ts")
+    if Ts is not None and not (isinstance(Ts, int | float) and not isinstance(Ts, bool)
+                               and abs(Ts - options.Ts) <= 1e-12 * options.Ts):
+        # checked by the simulator too, which knows the controller, not the config
+        raise ConfigError("controller.Ts", Ts, f"the sample time sim.Ts = {options.Ts:g} s "
+                                               "(or left out)")
     run = dict(cfg.get("run", {}))
     duration = _number(run, "duration", 20.0, "run", "a duration > 0 (s)", lambda v: v > 0)
     seed = _take(run, "seed", 0, _seed, "run", "an integer >= 0")
