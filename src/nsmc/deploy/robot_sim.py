@@ -361,7 +361,8 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
     n_log = min(k + 1, rows) if N > 0 else 0
     stats = _stats(sc, duration, N, n_log, reason, counters, late, missed, on_time, rtt_ns,
                    tick_late_ns, overruns, k_brake, brake_reason, address)
-    result = _result(sc, n_log, log, u_cmd, rtt_ns, on_time, braked, x, reason, stats)
+    result = _result(sc, n_log, log, u_cmd, rtt_ns, on_time, braked, tick_late_ns, x, reason,
+                     stats)
     out = Path(out_dir)
     result.save(out / "robot.npz")
     write_json(out / "robot_stats.json", stats)
@@ -424,8 +425,9 @@ def _stats(sc: Scenario, duration: float, N: int, n_log: int, reason: str,
 
 
 def _result(sc: Scenario, n: int, log: dict[str, np.ndarray], u_cmd: np.ndarray,
-            rtt_ns: np.ndarray, on_time: np.ndarray, braked: np.ndarray, x: np.ndarray,
-            reason: str, stats: dict[str, Any]) -> SimulationResult:
+            rtt_ns: np.ndarray, on_time: np.ndarray, braked: np.ndarray,
+            tick_late_ns: np.ndarray, x: np.ndarray, reason: str,
+            stats: dict[str, Any]) -> SimulationResult:
     Ts = sc.options.Ts
     t = np.arange(n) * Ts
     qd, dqd, ddqd = (np.ascontiguousarray(a) for a in sc.reference.evaluate(t)) if n else (
@@ -445,7 +447,7 @@ def _result(sc: Scenario, n: int, log: dict[str, np.ndarray], u_cmd: np.ndarray,
         t=t, q=log["q"][:n], dq=log["dq"][:n], q_d=qd, dq_d=dqd, ddq_d=ddqd, u=log["u"][:n],
         q_meas=log["q_meas"][:n], dq_meas=log["dq_meas"][:n],
         diagnostics={"u_cmd": u_cmd[:n], "rtt_us": rtt_us, "on_time": on_time[:n],
-                     "braking": braked[:n]},
+                     "braking": braked[:n], "tick_late_us": tick_late_ns[:n] / 1e3},
         x_final=x.copy(), success=ok, message="" if ok else reason, params=params)
 
 
