@@ -240,7 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="repeats per measurement, median reported (default 5; 7 with "
                         "--compare-with; the slow references use at most 3)")
     p.add_argument("--quick", action="store_true",
-                   help="fewer repeats and calls, a 200-run batch")
+                   help="fewer repeats and calls, a 200-run batch: about 2 minutes on 2 "
+                        "cores, most of it the two cold starts")
     p.add_argument("--compare-with", metavar="OLD_SRC", default=None,
                    help="the src folder of another checkout (e.g. a git worktree of an "
                         "older commit): measure it and --src alternately in one session, "

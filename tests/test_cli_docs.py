@@ -114,3 +114,41 @@ def test_a_cold_cache_is_said_once_before_the_run(tmp_path, capsys, monkeypatch)
     # --no-progress keeps stderr for errors only
     assert main(["run", str(cfg), "--out", str(tmp_path / "p"), "--no-progress"]) == 0
     assert cold_start.MESSAGE not in capsys.readouterr().err
+
+
+def test_bench_quick_runtime_is_the_same_in_its_help_and_the_docs():
+    import importlib.util
+
+    root = README.parent
+    spec = importlib.util.spec_from_file_location("nsmc_bench_cli", root / "benchmarks"
+                                                  / "bench.py")
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    quick = next(a for a in bench.build_parser()._actions if "--quick" in a.option_strings)
+    said = re.search(r"about [^,:;]+? on \d+ cores", quick.help)
+    assert said, quick.help
+    for doc in ("docs/performance.md", "benchmarks/README.md"):
+        line = next(x for x in (root / doc).read_text().splitlines() if "bench.py --quick" in x)
+        assert said.group(0) in line, (doc, line)
+
+
+@pytest.mark.slow
+def test_a_real_cold_cache_is_said_once_and_then_never(tmp_path):
+    """A fresh numba cache folder: the first run says it compiles, the second is quiet."""
+    import os
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "pd.toml"
+    cfg.write_text(CONFIG)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    errs = []
+    for out in ("a", "b"):
+        proc = subprocess.run([sys.executable, "-m", "nsmc.cli", "run", str(cfg), "--out",
+                               str(tmp_path / out)], capture_output=True, text=True, env=env,
+                              timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        errs.append(proc.stderr)
+    assert errs[0].count(cold_start.MESSAGE) == 1 and errs[0].startswith(cold_start.MESSAGE)
+    assert cold_start.MESSAGE not in errs[1]
