@@ -365,6 +365,22 @@ def test_a_model_file_that_does_not_parse_is_one_line(kind, key, field, text, tm
     assert not out.exists()
 
 
+def test_a_model_without_torque_limits_is_blamed_on_the_plant(tmp_path, capsys):
+    """The packaged MuJoCo arm has no actuator force ranges: the sizing rule's refusal
+    names plant.tau_max (not controller.tau_max) and the keys that would do instead."""
+    pytest.importorskip("mujoco")
+    import nsmc.plants
+
+    model = Path(nsmc.plants.__file__).parent / "models" / "two_link_arm.xml"
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[plant]\nkind = "mujoco"\nxml = "{model}"\n' + RUN)
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("nsmc: error: plant.tau_max = "), err
+    assert "controller.K_init" in err[0] and not out.exists()
+
+
 # --------------------------------------------------------------------------------------
 # the library: (id, call, field)
 # --------------------------------------------------------------------------------------

@@ -311,7 +311,7 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
         # a controller names its fields "<its name>.<field>"; a config calls them
         # "controller.<field>"
         head, _, rest = exc.field.partition(".")
-        if rest and head != "controller":
+        if rest and head not in SECTIONS:  # (a sizing rule may name plant.tau_max)
             raise ConfigError(f"controller.{rest}", exc.value, exc.allowed) from None
         raise
     except (TypeError, ValueError) as exc:  # a sizing rule choked on a value
