@@ -2,8 +2,8 @@
 
 Writes into the output folder, as ``reproduce`` does: ``metrics.json`` (the same shape,
 one controller), ``metrics.csv``, ``report.md``, figures (errors, torques, U_eq and
-gains per joint) and the run itself (``runs/<name>.npz``). See
-:mod:`nsmc.experiments.config` for the config's sections and keys.
+gains per joint) and the run itself (``runs/<name>.npz``). Every config section, kind
+and key: docs/configuration.md (from :mod:`nsmc.experiments.config`).
 
 Exit status: 0 if the simulation succeeded; 1 if it stopped early (diverged, non-finite
 state; the reason is printed on stderr and in ``report.md``, and every file is still
