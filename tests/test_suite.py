@@ -41,9 +41,10 @@ from nsmc.sim import SimulationResult
 pytest.importorskip("dask")
 pytest.importorskip("pinocchio")
 
-#: tiny runs: one reference cycle (slotine_li: 1 s, paper: 4 s), two seeds
-TINY = Mode("test", seeds=2, cycles=1, min_duration=0.0, cycles_model_arms=1)
-ARMS = ["slotine_li", "paper"]
+#: tiny runs, two seeds: one reference cycle of the Slotine-Li arm (1 s, compiled
+#: engine, batches), a quarter of the UR5's (1 s, Pinocchio, Python engine)
+TINY = Mode("test", seeds=2, cycles=1, min_duration=0.0, cycles_model_arms=0.25)
+ARMS = ["slotine_li", "ur5"]
 SCENARIOS = ["nominal", "step_disturbance"]
 CONTROLLERS = ["pd", "nsmc_recommended"]
 
@@ -66,7 +67,7 @@ def test_csv_and_json_have_a_row_per_run_and_joint_with_the_config(small):
     n_runs = len(ARMS) * len(SCENARIOS) * len(CONTROLLERS) * TINY.seeds
     assert doc["n_runs"] == n_runs == doc["n_run_now"]
     rows = _csv(out)
-    assert len(rows) == 2 * n_runs  # two joints per arm
+    assert len(rows) == (2 + 6) * n_runs // 2  # joints of slotine_li, ur5
     need = {"arm", "scenario", "controller", "seed", "joint", "success", "rms_error",
             "worst_cycle_rms", "max_abs_error", "chattering_index", "saturation_fraction",
             "control_rms"}
@@ -79,7 +80,8 @@ def test_csv_and_json_have_a_row_per_run_and_joint_with_the_config(small):
         cfg = r["config"]
         assert cfg["arm"] == r["arm"] and cfg["controller"] == r["controller"]
         assert cfg["options"]["noise_seed"] == r["seed"] == cfg["seed"]
-        assert len(cfg["initial_error"]) == 2 and cfg["controller_params"]
+        assert len(cfg["initial_error"]) == len(r["joint_names"]) and cfg["controller_params"]
+        assert r["executed_as"] == ("batch" if r["arm"] == "slotine_li" else "single")
     # the step scenario records its per-arm magnitude, scaled from the arm's peak torque
     step = next(r for r in suite["runs"] if r["scenario"] == "step_disturbance")
     peak = suite["arms"][step["arm"]]["peak_torque"]
@@ -113,7 +115,8 @@ def test_a_recorded_config_resimulated_gives_the_saved_run(small):
 
     out, doc = small
     r = next(x for x in doc["runs"] if x["controller"] == "nsmc_recommended"
-             and x["scenario"] == "step_disturbance" and x["seed"] == 1)
+             and x["scenario"] == "step_disturbance" and x["seed"] == 1
+             and x["arm"] == "slotine_li")
     assert r["executed_as"] == "batch"
     cfg = r["config"]
     a = arm(cfg["arm"])
@@ -151,8 +154,10 @@ def test_the_leaderboard_order_is_the_median_rms_from_the_csv(small):
         best = float(np.median(by[order[0]]))
         assert f"| {best:.3g} |" in section
     assert "What NSMC (`nsmc_recommended`) wins and loses" in text
-    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
-    assert len(figures) == 4 * len(ARMS)
+    figures = {p.name for p in (out / "figures").glob("*.png")}
+    kinds = ("box", "heatmap", "pareto", "learning")
+    assert figures == {f"slotine_li_suite_{k}.png" for k in kinds} | {
+        f"ur5_suite_{k}.png" for k in kinds[:3]}  # ur5's quarter cycle: no learning curve
 
 
 def test_a_killed_suite_resumes_exactly(tmp_path):

@@ -57,6 +57,7 @@ from .suite_scenarios import (
     ArmContext,
     NotApplicable,
     ScenarioSetup,
+    acceleration_bound,
     initial_error,
     inverse_dynamics_peak,
     substeps_for,
@@ -160,7 +161,9 @@ def arm_context(name: str, mode: Mode) -> ArmContext:
     return ArmContext(name=name, plant=plant, reference=reference, Ts=Ts,
                       duration=duration, period=period,
                       peak_torque=inverse_dynamics_peak(plant, reference, period),
-                      ddq_max=float(np.max(np.abs(ddqd))), compiled=compiled_arm(plant))
+                      ddq_max=float(np.max(np.abs(ddqd))),
+                      accel_max=acceleration_bound(plant, reference.evaluate(
+                          np.zeros(1))[0][0]), compiled=compiled_arm(plant))
 
 
 def _options(ctx: ArmContext, setup: ScenarioSetup, seed: int = 0) -> SimOptions:
@@ -168,6 +171,13 @@ def _options(ctx: ArmContext, setup: ScenarioSetup, seed: int = 0) -> SimOptions
     kw.update(setup.options)
     kw["noise_seed"] = int(seed)
     return SimOptions(**kw)
+
+
+def run_duration(ctx: ArmContext, setup: ScenarioSetup) -> float:
+    """The arm's run length on the scenario's sample grid (a scenario may change Ts), so
+    that the last sample closes the final cycle."""
+    Ts = float(setup.options.get("Ts", ctx.Ts))
+    return ctx.duration if Ts == ctx.Ts else math.ceil(ctx.duration / Ts - 1e-6) * Ts
 
 
 def _build(ctx: ArmContext, setup: ScenarioSetup, controller: str) -> Any:
@@ -193,7 +203,7 @@ def run_config(ctx: ArmContext, setup: ScenarioSetup, scenario: str, controller_
     return to_jsonable({
         "arm": ctx.name, "scenario": scenario, "controller": controller_name,
         "seed": seed, "initial_error": initial_error(seed, int(ctx.plant.n_joints)),
-        "duration": ctx.duration, "scenario_setup": setup.describe,
+        "duration": run_duration(ctx, setup), "scenario_setup": setup.describe,
         "nominal_scale": setup.nominal_scale, "options": _options(ctx, setup, seed).to_dict(),
         "controller_params": {k: v for k, v in controller.get_params().items()
                               if k != "nominal"},
@@ -282,7 +292,7 @@ def _scenario(ctx: ArmContext, setup: ScenarioSetup, cell: dict[str, Any], seed:
         raise RuntimeError(f"run {rid}: the worker built another config ({run_id(config)})")
     return Scenario(name=rid, plant=ctx.plant, controller=controller,
                     reference=ctx.reference, options=_options(ctx, setup, seed),
-                    duration=ctx.duration, seed=seed,
+                    duration=run_duration(ctx, setup), seed=seed,
                     initial_error=np.asarray(config["initial_error"], float), config=config,
                     label=cell["controller"])
 

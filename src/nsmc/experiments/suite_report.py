@@ -164,8 +164,12 @@ def nsmc_statement(plan: Any, ranks: dict[tuple[str, str], list[tuple[str, dict[
         else:
             best = entries[0]
             losses.append((arm, sc, i + 1, len(entries), best, mine))
+    borrowed = sum(next(b for c, _, b in e if c == NSMC) for _, e in cells)
     lines.append(f"**`{NSMC}` ranks first in {len(wins)} of {len(cells)} arm x scenario "
-                 f"cells** (by median final-cycle RMS error).")
+                 f"cells** (by median final-cycle RMS error" + (
+                     f"; in the {borrowed} model-error cells, where only the model-based "
+                     f"controllers ran again, its nominal run stands" if borrowed else "")
+                 + ").")
     if wins:
         lines.append("")
         lines.append("It wins: " + "; ".join(wins) + ".")
@@ -174,12 +178,7 @@ def nsmc_statement(plan: Any, ranks: dict[tuple[str, str], list[tuple[str, dict[
         lines.append("It loses (rank, and the winner):")
         lines.append("")
         for arm, sc, rank, n, best, mine in losses:
-            ratio = mine["median_rms"] / best[1]["median_rms"] \
-                if best[1]["median_rms"] > 0 else math.inf
-            lines.append(f"- {arm} / {sc}: rank {rank} of {n}; `{best[0]}` "
-                         f"{fmt(best[1]['median_rms'])} rad vs {fmt(mine['median_rms'])} rad "
-                         f"({fmt(ratio, 2)}x)" + (f", with {fmt(best[1]['chattering'], 2)} vs "
-                         f"{fmt(mine['chattering'], 2)} 1/s chattering"))
+            lines.append(f"- {arm} / {sc}: " + _loss(rank, n, best[0], best[1], mine))
     # head to head
     h2h: dict[str, list[int]] = {}
     for _, entries in cells:
@@ -195,6 +194,20 @@ def nsmc_statement(plan: Any, ranks: dict[tuple[str, str], list[tuple[str, dict[
     for c, (lo, hi, eq) in sorted(h2h.items(), key=lambda kv: -kv[1][0]):
         lines.append(f"| `{c}` | {lo} | {hi} | {eq} |")
     return lines
+
+
+def _loss(rank: int, n: int, winner: str, best: dict[str, Any], mine: dict[str, Any]) -> str:
+    """One lost cell in words: the rank, the winner and the two medians (or who
+    diverged)."""
+    b, a = best["median_rms"], mine["median_rms"]
+    if math.isinf(b):
+        return "no controller finished most of its runs (every median run diverged)"
+    if math.isinf(a):
+        return (f"rank {rank} of {n}: diverged in {mine['diverged']} of {mine['n']} runs; "
+                f"`{winner}` {fmt(b)} rad")
+    return (f"rank {rank} of {n}; `{winner}` {fmt(b)} rad vs {fmt(a)} rad "
+            f"({fmt(a / b if b > 0 else math.inf, 2)}x), with {fmt(best['chattering'], 2)} "
+            f"vs {fmt(mine['chattering'], 2)} 1/s chattering")
 
 
 def leaderboard_markdown(plan: Any, runs: Sequence[dict[str, Any]],

@@ -80,6 +80,10 @@ class ArmContext:
         Peak |tau| of the inverse dynamics along one period of the reference, N m.
     ddq_max : float
         Largest |q_d''| over joints and time, rad/s^2.
+    accel_max : float
+        Largest joint acceleration the torque limits can give at the reference's
+        start, max_i sum_j |M(q_d(0))^-1|_ij tau_max,j, rad/s^2 (a bound on |q''| of a
+        closed loop that saturates, bias aside).
     compiled : bool
         The arm runs on the compiled engine (the analytic two-link arm).
     """
@@ -92,6 +96,7 @@ class ArmContext:
     period: float
     peak_torque: np.ndarray
     ddq_max: float
+    accel_max: float
     compiled: bool = True
 
     @property
@@ -173,6 +178,15 @@ def initial_error(seed: int, n_joints: int) -> np.ndarray:
     +-:data:`INITIAL_ERROR_MAX` rad per joint, from its own stream."""
     rng = np.random.default_rng([int(seed), 20000])
     return rng.uniform(-INITIAL_ERROR_MAX, INITIAL_ERROR_MAX, n_joints)
+
+
+def acceleration_bound(plant: Any, q: Any) -> float:
+    """max_i sum_j |M(q)^-1|_ij tau_max,j, rad/s^2 (inf without finite limits)."""
+    limits = np.array(plant.tau_max, dtype=float)  # N m
+    if not isinstance(plant, DynamicsModel):
+        raise NotApplicable(f"{type(plant).__name__} has no mass matrix")
+    Minv = np.linalg.inv(plant.mass_matrix(np.array(q, dtype=float)))
+    return float(np.max(np.abs(Minv) @ limits))
 
 
 def inverse_dynamics_peak(plant: Any, reference: Any, period: float,
@@ -306,9 +320,13 @@ def _sensors(estimator: str) -> Callable[[ArmContext], ScenarioSetup]:
                                 "velocity_estimator": estimator}
         describe: dict[str, Any] = dict(opts)
         if estimator == "levant":
-            # L bounds |q''| of the motion: twice the reference's, at least 1 rad/s^2
+            # L bounds |q''| of the motion, transients and noise-driven motion included:
+            # the reference's q_d'' is far too small (measured: L = 10 or 100 rad/s^2
+            # loses the paper, Pelican and Slotine-Li arms under PD and NSMC)
+            if not math.isfinite(ctx.accel_max):
+                raise NotApplicable("no finite torque limits to bound the acceleration")
             opts["levant_lipschitz"] = describe["levant_lipschitz"] = float(
-                f"{max(1.0, 2.0 * ctx.ddq_max):.4g}")
+                f"{ctx.accel_max:.4g}")
         return ScenarioSetup(options=opts, describe=describe)
     return apply
 
@@ -320,8 +338,9 @@ register_suite_scenario(
     _sensors("backward_difference"))
 register_suite_scenario(
     "noise_levant",
-    "The same sensors; velocity by Levant's robust exact differentiator (L = 2 x the "
-    "reference's peak |q_d''|).", _sensors("levant"))
+    "The same sensors; velocity by Levant's robust exact differentiator, L = the largest "
+    "joint acceleration the torque limits give at the reference's start.",
+    _sensors("levant"))
 
 
 @register_suite_scenario("delay", "A one-sample computation delay: u_k applied over "
