@@ -454,6 +454,27 @@ def test_serve_killed_robot_brakes_within_3_periods(config, tmp_path):
     assert stats["braked"] and stats["brake_t"] == pytest.approx(log.t[first])
 
 
+def test_serve_terminated_stops_cleanly_and_the_robot_brakes_on_its_stop(config, tmp_path):
+    robot, port = _start_robot(config, tmp_path / "robot", "--duration", "60",
+                               "--hold-after-brake", "0.2", "--brake-after", "1000")
+    server = _nsmc("serve", str(config), "--robot", f"127.0.0.1:{port}", "--duration", "60",
+                   "--out", str(tmp_path / "serve"), "--watchdog", "1000")
+    _read_line(robot, "nsmc robot-sim: controller at ")
+    time.sleep(1.0)
+    server.send_signal(signal.SIGTERM)
+    code, out, err = _finish(server)
+    assert code == 1
+    lines = _stop_lines(out, "serve")
+    assert len(lines) == 1 and "interrupted" in lines[0], out + err
+    served = SimulationResult.load(tmp_path / "serve" / "runs" / "paper_arm.npz")
+    assert served.t.size > 0 and served.message == "interrupted"
+    rcode, rout, rerr = _finish(robot)
+    assert rcode == 0, rout + rerr  # braking on the controller's STOP is a planned end
+    assert "the controller sent STOP" in _stop_lines(rout, "robot-sim")[0]
+    log = SimulationResult.load(tmp_path / "robot" / "robot.npz")
+    assert log.diagnostics["braking"][-2]
+
+
 class FakeRobot:
     """A robot played by the test: it sends the states it is told to, one at a time."""
 

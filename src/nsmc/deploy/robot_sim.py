@@ -22,23 +22,25 @@ as the simulator does. Commands:
   ``robot_overruns``) instead of sending a burst of states whose deadlines have
   passed, which a real robot's clock would not do;
 * after ``brake_after`` missed periods in a row, or a STOP command, the robot
-  *brakes*: zero torque plus viscous damping (torque -D q', D = 0.1 s x tau_max, at
-  most 10 N m s/rad per joint where tau_max is infinite), clipped to tau_max; its state
+  *brakes*: zero torque plus viscous damping (torque -D q', D = 0.1 s x tau_max per
+  joint, 10 N m s/rad where tau_max is infinite), clipped to tau_max; its state
   packets carry ``STATE_BRAKING``. Braking latches until the run ends.
 
 The run ends by itself: after ``duration`` s of robot time, ``hold_after_brake`` s
 after braking began, when the plant diverges, or when no HELLO came within ``wait``
-s. Its last state packet carries ``STATE_END``. It then writes, each file atomically,
-``robot.npz`` (a :class:`~nsmc.sim.SimulationResult`: the true q, q' at every tick,
-what it sent as q_meas, dq_meas, the torque in effect at the end of each period as u,
-and in ``diagnostics`` the command received (NaN if none), its round-trip time,
-braking and on-time flags) and ``robot_stats.json``.
+s (or on Ctrl-C / SIGTERM). Its last state packet carries ``STATE_END``. It then
+writes, each file atomically, ``robot.npz`` (a :class:`~nsmc.sim.SimulationResult`:
+the true q, q' at every tick, what it sent as q_meas, dq_meas, the torque in effect at
+the end of each period as u, and in ``diagnostics`` the command received (NaN if
+none), its round-trip time, braking and on-time flags, how late each tick was) and
+``robot_stats.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -240,6 +242,7 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
     address = sock.getsockname()
     fine_timer_slack()
     k = 0
+    started = False
     try:
         with paused_gc():  # before contact: the first collection takes milliseconds
             if on_ready is not None:
@@ -251,6 +254,7 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
             elif on_contact is not None:
                 on_contact(peer)
             start = time.perf_counter_ns()
+            started = peer is not None
             to_wall_ns = time.time_ns() - time.perf_counter_ns()
             period_ns = int(round(Ts * 1e9))
             while True:
@@ -356,9 +360,11 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                     brake_reason = f"{in_row} periods without a command"
                     held[:] = 0.0
                 k += 1
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM through the command: keep the log
+        reason = "interrupted"
     finally:
         sock.close()
-    n_log = min(k + 1, rows) if N > 0 else 0
+    n_log = min(k + 1, rows) if started and N > 0 else 0
     stats = _stats(sc, duration, N, n_log, reason, counters, late, missed, on_time, rtt_ns,
                    tick_late_ns, overruns, k_brake, brake_reason, address)
     result = _result(sc, n_log, log, u_cmd, rtt_ns, on_time, braked, tick_late_ns, x, reason,
@@ -490,6 +496,10 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_main)
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def _main(args: argparse.Namespace) -> int:
     from ..experiments.config import load_config
 
@@ -507,7 +517,12 @@ def _main(args: argparse.Namespace) -> int:
     def contact(address: tuple[str, int]) -> None:
         print(f"nsmc robot-sim: controller at {address[0]}:{address[1]}, running", flush=True)
 
-    stats = run_robot(sc, listen, duration, out, options, on_ready=ready, on_contact=contact)
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # stop cleanly, keep the log
+    try:
+        stats = run_robot(sc, listen, duration, out, options, on_ready=ready,
+                          on_contact=contact)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     rtt = stats["rtt_us"]["p99"]
     print(f"nsmc robot-sim: stopped: {stats['stop_reason']}; {stats['periods']} periods, "
           f"{stats['missed_periods']} missed, {stats['late_commands']} late, p99 round trip "
