@@ -569,3 +569,13 @@ def test_bad_addresses_and_options_are_one_line_exit_2(config, capsys):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "is not allowed" in err[0], err
+
+
+def test_no_robot_is_one_line_and_writes_nothing(config, tmp_path, capsys):
+    out = tmp_path / "serve"
+    code = main(["serve", str(config), "--robot", f"127.0.0.1:{_free_port()}", "--duration",
+                 "1", "--out", str(out), "--connect-timeout", "0.3"])
+    assert code == 1
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 1 and "no state from the robot" in lines[0], lines
+    assert not out.exists()
