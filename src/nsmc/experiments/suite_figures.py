@@ -43,8 +43,9 @@ def _ran(plan: Any, runs: Sequence[dict[str, Any]]) -> list[str]:
 
 
 @register_figure("suite_box.png", "Final-cycle RMS error of every Monte Carlo run, per "
-                 "controller (boxes: quartiles, whiskers: 1.5 IQR) and scenario; x: runs "
-                 "that diverged.", groups=("suite",))
+                 "controller (boxes: quartiles, whiskers: 1.5 IQR) and scenario (model-error "
+                 "panels: the model-based controllers); x: runs that diverged.",
+                 groups=("suite",))
 def fig_box(ctx: FigureContext) -> Figure | None:
     arm, runs, plan = _arm_runs(ctx)
     controllers = _ran(plan, runs)
@@ -154,7 +155,9 @@ def fig_pareto(ctx: FigureContext) -> Figure | None:
             points.append((x, y, c))
             ax_nom.plot(x, y, "o", color=col, markersize=7,
                         markeredgecolor="k" if c == NSMC else col)
-            ax_nom.annotate(c, (x, y), textcoords="offset points", xytext=(4, 3), fontsize=7)
+            # staggered offsets: controllers with equal results would print on each other
+            ax_nom.annotate(c, (x, y), textcoords="offset points",
+                            xytext=(5, (3, -10, 12)[i % 3]), fontsize=7)
         xs, ys = [], []
         for sc in plan.scenarios:
             s2 = stats.get((arm, sc, c))
