@@ -23,6 +23,7 @@ COMMANDS = [
     "nsmc.experiments.sweep",
     "nsmc.experiments.table",
     "nsmc.experiments.any_arm",
+    "nsmc.experiments.claims_study",
     "nsmc.experiments.suite",
     "nsmc.deploy.export_cli",
     "nsmc.deploy.robot_sim",

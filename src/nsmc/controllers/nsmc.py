@@ -53,6 +53,10 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
     the error signal); 0 off.
 ``nn1_weight_max``
     Every NN1 weight is projected onto [-w, w] after each update; inf off.
+``nn1_inputs``
+    ``"desired_and_state"`` (faithful: Z = [X_d; X] (22)) or ``"desired"`` (the X
+    inputs held at zero, as in Kawato's feedback-error learning: NN1 is then a learned
+    feedforward U_eq_hat(X_d) and cannot learn a state feedback of its own).
 """
 
 from __future__ import annotations
@@ -85,6 +89,7 @@ INTEGRALS = ("rectangle", "trapezoid")
 NN1_DERIVATIVES = ("printed", "exact")
 NN1_STEPS = ("plain", "normalised")
 NN1_LEAK_RULES = ("sigma", "e")
+NN1_INPUTS = ("desired_and_state", "desired")
 
 
 # --------------------------------------------------------------------------------------
@@ -114,6 +119,7 @@ NP_NN1_LEAK = 21  # sigma of the sigma- or e-modification; 0 off
 NP_NN1_EMOD = 22  # 1: e-modification (leak x |U_c / U_max|); 0: sigma-modification
 NP_NN1_DEAD_ZONE = 23  # no learning from output j while |U_c,j| < this x U_max,j
 NP_NN1_WEIGHT_MAX = 24  # weights projected onto [-w, w]; 0 off
+NP_NN1_DESIRED_ONLY = 25  # 1: NN1 sees X_d only (the X inputs held at 0)
 NP_HEADER = 32
 
 
@@ -245,8 +251,12 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
         for i in range(m):
             s[o_z + i] = qd[i] / p[o_zmax + i]
             s[o_z + m + i] = dqd[i] / p[o_zmax + m + i]
-            s[o_z + n + i] = q[i] / p[o_zmax + n + i]
-            s[o_z + n + m + i] = dq[i] / p[o_zmax + n + m + i]
+            if p[NP_NN1_DESIRED_ONLY] != 0.0:
+                s[o_z + n + i] = 0.0
+                s[o_z + n + m + i] = 0.0
+            else:
+                s[o_z + n + i] = q[i] / p[o_zmax + n + i]
+                s[o_z + n + m + i] = dq[i] / p[o_zmax + n + m + i]
         s[o_z + 2 * n] = p[NP_BIAS]
         for j in range(4 * n):
             a = 0.0
@@ -424,8 +434,8 @@ class NSMC(Controller):
         U = K h(G E).
     weight_init : float
         NN1 weights start uniform in [-weight_init, weight_init] from the seed.
-    nn1_step, nn1_leak, nn1_leak_rule, nn1_dead_zone, nn1_weight_max : see module
-        docstring (NN1 stabilisers; off by default).
+    nn1_step, nn1_leak, nn1_leak_rule, nn1_dead_zone, nn1_weight_max, nn1_inputs : see
+        module docstring (NN1 stabilisers; off by default).
     """
 
     name = "nsmc"
@@ -459,6 +469,7 @@ class NSMC(Controller):
     nn1_leak_rule: str
     nn1_dead_zone: float
     nn1_weight_max: float
+    nn1_inputs: str
 
     def __init__(
         self, *, n_joints: int = 2, Ts: float = PAPER_TS, mu: float = PAPER_MU,
@@ -473,7 +484,7 @@ class NSMC(Controller):
         use_nn1: bool = True, learn_nn1: bool = True, adapt_nn2: bool = True,
         weight_init: float = 0.01, nn1_step: str = "plain", nn1_leak: float = 0.0,
         nn1_leak_rule: str = "sigma", nn1_dead_zone: float = 0.0,
-        nn1_weight_max: float = math.inf,
+        nn1_weight_max: float = math.inf, nn1_inputs: str = "desired_and_state",
     ) -> None:
         self._store(
             n_joints=n_joints, Ts=Ts, mu=mu, gammas=gammas, G_init=G_init, G_min=G_min,
@@ -486,6 +497,7 @@ class NSMC(Controller):
             learn_nn1=learn_nn1, adapt_nn2=adapt_nn2, weight_init=weight_init,
             nn1_step=nn1_step, nn1_leak=nn1_leak, nn1_leak_rule=nn1_leak_rule,
             nn1_dead_zone=nn1_dead_zone, nn1_weight_max=nn1_weight_max,
+            nn1_inputs=nn1_inputs,
         )
 
     # --- presets ---------------------------------------------------------------------
@@ -587,7 +599,7 @@ class NSMC(Controller):
                               "velocity coefficients G[j, m+j] > 0 (S_j must contain e_j')")
         for name, allowed in (("nn2_increments", NN2_INCREMENTS), ("integral", INTEGRALS),
                               ("nn1_derivative", NN1_DERIVATIVES), ("nn1_step", NN1_STEPS),
-                              ("nn1_leak_rule", NN1_LEAK_RULES)):
+                              ("nn1_leak_rule", NN1_LEAK_RULES), ("nn1_inputs", NN1_INPUTS)):
             x = getattr(self, name)
             if not (isinstance(x, str) and x in allowed):
                 raise ConfigError(f"nsmc.{name}", x, f"one of {allowed}")
@@ -650,6 +662,7 @@ class NSMC(Controller):
         p[NP_NN1_DEAD_ZONE] = v["nn1_dead_zone"]
         w = v["nn1_weight_max"]
         p[NP_NN1_WEIGHT_MAX] = w if math.isfinite(w) else 0.0
+        p[NP_NN1_DESIRED_ONLY] = float(self.nn1_inputs == "desired")
         p[o_umax:o_umax + m] = v["U_max"]
         p[o_zmax:o_zmax + 2 * n] = v["input_max"]
         p[o_gmin:o_gmin + m * n] = v["G_min"].ravel()

@@ -1,0 +1,219 @@
+"""``nsmc claims-study``: the paper's claims C1-C6 for the recommended NSMC under every
+combination of the open points' readings and the NN1 stabilisers, on Dask.
+
+Each point is ``NSMC.recommended(arm, reference)`` on the paper scenario with some
+hyperparameters changed (a grid over :data:`GRID`), run nominal and with the mid-run
+payload beside its exact twin and the sign-switching SMC; the claims are measured by
+the paper preset's own :func:`nsmc.experiments.paper.evaluate_claims`, thresholds
+unchanged. The question it answers: does any reading make C5 and C6 hold together with
+C2 and C4?
+
+Points run as Dask tasks (``--scheduler`` as for ``nsmc sweep``: processes, threads,
+synchronous or a tcp:// address); each writes ``points/<id>.json`` atomically, so an
+interrupted study resumes, and a lock keeps two studies out of one folder.
+``claims_study.md`` tabulates every point; ``claims_study.json`` holds the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..cli_format import HelpFormatter
+from ..controllers import NSMC, Controller
+from ..errors import ConfigError
+from ..io import atomic_write_text, write_json
+from .paper import PaperScenario, controller_metrics, evaluate_claims
+from .sweep import check_scheduler, die_with_parent, folder_lock, scheduler_client
+
+#: the readings and stabilisers crossed, each a hyperparameter of NSMC and its values
+GRID: dict[str, tuple[Any, ...]] = {
+    "nn2_increments": ("rate", "per_sample"),
+    "boundary_layer": (0.5, 0.1, 2.0),
+    "integral_reset": (False, True),
+    "mu": (0.2, 0.5),
+    "stabiliser": ("none", "normalised", "sigma", "projection"),
+}
+#: what each stabiliser name sets
+STABILISERS: dict[str, dict[str, Any]] = {
+    "none": {}, "normalised": {"nn1_step": "normalised"}, "sigma": {"nn1_leak": 1e-4},
+    "projection": {"nn1_weight_max": 1.0}}
+NAME = "nsmc_recommended"
+TWIN = "nsmc_recommended_model_free"
+CLAIMS = ("C1", "C2", "C3", "C4", "C5", "C6")
+
+
+@dataclass(frozen=True)
+class ReadingScenario(PaperScenario):
+    """The paper scenario whose recommended NSMC carries ``overrides`` (its twin and
+    every other controller unchanged)."""
+
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    def controller(self, name: str) -> Controller:
+        if name == NAME:
+            return NSMC.recommended(self.plant(), self.reference(), Ts=self.Ts,
+                                    **dict(self.overrides))
+        return super().controller(name)
+
+
+def points(grid: dict[str, tuple[Any, ...]] = GRID) -> list[dict[str, Any]]:
+    """Every combination of ``grid`` as {"point": {key: value}, "overrides": {...}}."""
+    out = []
+    for values in itertools.product(*grid.values()):
+        point = dict(zip(grid, values, strict=True))
+        over = {k: v for k, v in point.items() if k != "stabiliser"}
+        over.update(STABILISERS[point.get("stabiliser", "none")])
+        out.append({"point": point, "overrides": over})
+    return out
+
+
+def point_id(point: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(point, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def run_point(point: dict[str, Any], overrides: dict[str, Any], duration: float,
+              out_file: str) -> dict[str, Any]:
+    """Run one reading (nominal and payload, with its twin and sign-SMC) and write its
+    claims to ``out_file``."""
+    sc = ReadingScenario(duration=duration, overrides=tuple(sorted(overrides.items())))
+    names = (NAME, TWIN, "smc_sign")
+    results = {n: sc.scenario(n).simulate() for n in names}
+    payload = {n: sc.scenario(n, payload=True).simulate() for n in (NAME, TWIN)}
+    metrics = {n: controller_metrics(results[n], sc, n) for n in names}
+    claims = [c for c in evaluate_claims(sc, results, payload, metrics)
+              if c.get("controller") == NAME]
+    doc = {"point": point, "overrides": overrides, "duration": duration,
+           "success": all(r.success for r in (*results.values(), *payload.values())),
+           "holds": {c["id"]: c["holds"] for c in claims},
+           "measured": {c["id"]: c["measured"] for c in claims}}
+    write_json(out_file, doc, indent=1)
+    return doc
+
+
+def run_study(out_dir: str | Path, *, duration: float = 40.0, scheduler: str = "processes",
+              workers: int | None = None, progress: bool = True,
+              grid: dict[str, tuple[Any, ...]] = GRID) -> dict[str, Any]:
+    """Run (or resume) the study into ``out_dir``; returns the collected points."""
+    import dask
+
+    period = PaperScenario(duration=8.0).period
+    if not (isinstance(duration, int | float) and duration >= 2 * period):
+        raise ConfigError("--duration", duration, f"a number of seconds >= {2 * period:g}")
+    check_scheduler(scheduler)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    pts = points(grid)
+    for p in pts:  # refuse a bad grid before running anything
+        ReadingScenario(duration=duration,
+                        overrides=tuple(sorted(p["overrides"].items()))).controller(NAME).reset(0)
+    client = scheduler_client(scheduler, workers)
+    try:
+        (out / "points").mkdir(parents=True, exist_ok=True)
+        with folder_lock(out, "claims-study"):
+            todo = []
+            for p in pts:
+                p["id"] = point_id(p["point"])
+                p["file"] = out / "points" / f"{p['id']}.json"
+                if not _complete(p["file"]):
+                    todo.append(p)
+            tasks = [dask.delayed(run_point)(p["point"], p["overrides"], duration,
+                                             str(p["file"]), dask_key_name=f"reading-{p['id']}")
+                     for p in todo]
+            kw: dict[str, Any] = {}
+            if client is None:
+                kw["scheduler"] = scheduler
+                if scheduler == "processes":
+                    kw["initializer"] = die_with_parent
+                    if workers:
+                        kw["num_workers"] = workers
+            if tasks and progress and client is None:
+                from dask.diagnostics import ProgressBar
+
+                with ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr):
+                    dask.compute(*tasks, **kw)
+            elif tasks:
+                dask.compute(*tasks, **kw)
+            rows = [json.loads(p["file"].read_text()) for p in pts]
+            result = {"duration": duration, "grid": {k: list(v) for k, v in grid.items()},
+                      "n_points": len(pts), "n_run_now": len(todo), "points": rows}
+            write_json(out / "claims_study.json", result, indent=1)
+            atomic_write_text(out / "claims_study.md", to_markdown(result))
+            return result
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _complete(path: Path) -> bool:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and "holds" in doc
+
+
+def _mark(v: Any) -> str:
+    return {True: "yes", False: "no", None: "-"}[v]
+
+
+def to_markdown(study: dict[str, Any]) -> str:
+    """Every point's verdicts, the points where C2, C4, C5 and C6 all hold first."""
+    keys = list(study["grid"])
+    rows = study["points"]
+    together = [r for r in rows if all(r["holds"].get(c) for c in ("C2", "C4", "C5", "C6"))]
+    lines = [f"{len(rows)} readings of the recommended NSMC on the paper scenario "
+             f"({study['duration']:g} s, payload at mid-run); C2, C4, C5 and C6 hold "
+             f"together in {len(together)}.", "",
+             "| " + " | ".join(keys) + " | " + " | ".join(CLAIMS)
+             + " | C2 ratio | C6 ratio (twin's) |",
+             "|---" * (len(keys) + len(CLAIMS) + 2) + "|"]
+    order = sorted(rows, key=lambda r: -sum(bool(r["holds"].get(c)) for c in CLAIMS))
+    for r in order:
+        m = r["measured"]
+        c2 = m.get("C2", {}).get("ratio")
+        c6 = m.get("C6", {})
+        c6s = (f"{_pair(c6.get('ratio'))} ({_pair(c6.get('twin_ratio'))})" if c6 else "-")
+        lines.append("| " + " | ".join(str(r["point"][k]) for k in keys) + " | "
+                     + " | ".join(_mark(r["holds"].get(c)) for c in CLAIMS) + f" | "
+                     f"{_pair(c2)} | {c6s} |")
+    return "\n".join(lines) + "\n"
+
+
+def _pair(v: Any) -> str:
+    if not v:
+        return "-"
+    return " / ".join("-" if x is None else f"{x:.3g}" for x in v)
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("claims-study", help="the paper's claims for the recommended NSMC "
+                       "over every reading and stabiliser, on Dask", description=__doc__,
+                       formatter_class=HelpFormatter)
+    p.add_argument("--out", metavar="DIR", default="results/claims_study",
+                   help="output folder (default %(default)s)")
+    p.add_argument("--duration", metavar="S", type=float, default=40.0,
+                   help="simulated seconds per run (default %(default)s)")
+    p.add_argument("--scheduler", default="processes",
+                   help="processes, threads, synchronous or tcp://host:port "
+                        "(default %(default)s)")
+    p.add_argument("--workers", metavar="N", type=int, default=None,
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    res = run_study(args.out, duration=args.duration, scheduler=args.scheduler,
+                    workers=args.workers, progress=not args.no_progress)
+    print(to_markdown(res))
+    print(f"nsmc claims-study: {res['n_run_now']} of {res['n_points']} points run now; "
+          f"wrote {Path(args.out) / 'claims_study.md'}", file=sys.stderr)
+    return 0
