@@ -22,7 +22,7 @@ from nsmc.controllers.registry import build_controller
 from nsmc.errors import ConfigError
 from nsmc.plants import TwoLinkArm
 from nsmc.plants.arms import arm
-from nsmc.sim import SimOptions, simulate
+from nsmc.sim import simulate
 from nsmc.trajectories import Sinusoid, paper_reference, reference_bounds
 
 ARM = TwoLinkArm.paper()

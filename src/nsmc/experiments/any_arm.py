@@ -129,9 +129,8 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
              "", head, "|---" * 10 + "|"]
     for d in rows:
         if d["success"]:
-            mrad = lambda key: " / ".join(f"{1e3 * x:.3g}" for x in d[key])  # noqa: E731
             settle = " / ".join(str(int(x)) if x == x else "-" for x in d["cycles_to_settle"])
-            extra = [mrad("final_rms"), mrad("first_cycle_rms"), settle]
+            extra = [_mrad(d["final_rms"]), _mrad(d["first_cycle_rms"]), settle]
         else:
             extra = ["-", "-", "-"]
         div = f"{len(d['diverged'])} of {d['seeds']} (e0 <= {num(d['max_error'])} rad)"
@@ -143,6 +142,10 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
             cell(d, "saturation", lambda v: f"{100 * v:.2g} %"),
             cell(d, "chattering_vs_twin"), div, *extra]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _mrad(v: list[float]) -> str:
+    return " / ".join(f"{1e3 * x:.3g}" for x in v)
 
 
 def write_doc(path: Path, text: str) -> None:
