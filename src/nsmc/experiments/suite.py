@@ -38,6 +38,7 @@ import io
 import json
 import math
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -141,9 +142,14 @@ def compiled_arm(plant: Any) -> bool:
     return type(plant) is TwoLinkArm
 
 
-@functools.lru_cache(maxsize=32)
 def arm_context(name: str, mode: Mode) -> ArmContext:
-    """The arm ``name`` as the scenarios see it in ``mode`` (cached per process)."""
+    """The arm ``name`` as the scenarios see it in ``mode`` (cached per thread: a plant
+    keeps scratch data, e.g. Pinocchio's, that two threads must not share)."""
+    return _arm_context(name, mode, threading.get_ident())
+
+
+@functools.lru_cache(maxsize=64)
+def _arm_context(name: str, mode: Mode, thread: int) -> ArmContext:
     from ..plants.arms import arm
 
     a = arm(name)
