@@ -239,6 +239,16 @@ cli("out-below-a-file", {"c.toml": RUN, "afile": "x"},
 cli("out-is-a-file", {"c.toml": RUN, "afile": "x"},
     ["run", "{d}/c.toml", "--out", "{d}/afile", "--no-progress"], "--out")
 
+# a place not even root can write (a path into /proc): one line naming it, before any run
+if Path("/proc/self").is_dir():
+    for _argv in (["run", "{d}/c.toml"], ["reproduce", "--quick"],
+                  ["sweep", "{d}/c.toml", "--scheduler", "synchronous"],
+                  ["study", "--duration", "8", "--variants", "faithful"]):
+        cli(f"out-in-proc-{_argv[0]}", {"c.toml": RUN.replace("0.2", "8.0") +
+                                        '[sweep]\n"controller.mu" = [0.1]\n'
+                                        if _argv[0] == "sweep" else RUN},
+            [*_argv, "--out", "/proc/nsmc-corpus/out", "--no-progress"], "/proc/nsmc-corpus")
+
 # the options of every command
 SWEEP_OK = '[run]\nduration = 0.2\n[sweep]\n"controller.mu" = [0.1]\n'
 for _argv, _field in [

@@ -197,8 +197,18 @@ def _main(args: Any) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
-    study = run_study(args.duration, variants, args.seed, progress=not args.no_progress)
+    # an unwritable place fails here, not after the runs; refused input leaves nothing
+    made = [p for p in (out, *out.parents) if not p.exists()]
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        study = run_study(args.duration, variants, args.seed, progress=not args.no_progress)
+    except BaseException:
+        for folder in made:  # the innermost first; each still empty
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        raise
     atomic_write_text(out / "study.json", json.dumps(study, indent=2, allow_nan=True))
     md = to_markdown(study)
     atomic_write_text(out / "study.md", md)
