@@ -32,6 +32,9 @@ def _colour(i: int, n: int) -> Any:
     return colors[order[i % 20]]
 
 
+_MARKERS = ("o", "s", "D", "^", "v", "P", "X", "*")
+
+
 def _arm_runs(ctx: FigureContext) -> tuple[str, list[dict[str, Any]], Any]:
     arm = ctx.tables["arm"]
     return arm, [r for r in ctx.tables["runs"] if r["arm"] == arm], ctx.tables["plan"]
@@ -153,25 +156,27 @@ def fig_pareto(ctx: FigureContext) -> Figure | None:
         if s and math.isfinite(s["median_rms"]) and s["chattering"] > 0:
             x, y = s["chattering"], s["median_rms"]
             points.append((x, y, c))
-            ax_nom.plot(x, y, "o", color=col, markersize=7,
-                        markeredgecolor="k" if c == NSMC else col)
-            # staggered offsets: controllers with equal results would print on each other
-            ax_nom.annotate(c, (x, y), textcoords="offset points",
-                            xytext=(5, (3, -10, 12)[i % 3]), fontsize=7)
+            # markers and colours name the controllers (labels at the points overlap where
+            # controllers score alike); NSMC's marker has a black edge
+            ax_nom.plot(x, y, _MARKERS[i % len(_MARKERS)], color=col, markersize=8,
+                        alpha=0.85, markeredgecolor="k" if c == NSMC else col)
         xs, ys = [], []
         for sc in plan.scenarios:
             s2 = stats.get((arm, sc, c))
             if s2 and math.isfinite(s2["median_rms"]) and s2["chattering"] > 0:
                 xs.append(s2["chattering"])
                 ys.append(s2["median_rms"])
-        ax_all.plot(xs, ys, "o", color=col, markersize=4, alpha=0.8, label=c)
+        ax_all.plot(xs, ys, _MARKERS[i % len(_MARKERS)], color=col, markersize=5, alpha=0.8,
+                    label=c, markeredgecolor="k" if c == NSMC else col)
     if not points:
         return None
     front = _pareto(points)
     if front:
         ax_nom.plot([p[0] for p in front], [p[1] for p in front], "-", color="0.5",
-                    zorder=0, label="Pareto front")
-        ax_nom.legend(fontsize=8, loc="best")
+                    zorder=0)
+        ax_nom.text(0.98, 0.98, "line: Pareto front\n" + "\n".join(p[2] for p in front),
+                    transform=ax_nom.transAxes, fontsize=7, color="0.3", ha="right",
+                    va="top")
     for ax, title in ((ax_nom, f"{first} scenario"), (ax_all, "every scenario (cell medians)")):
         ax.set_xscale("log")
         ax.set_yscale("log")
