@@ -48,7 +48,7 @@ from typing import Any, cast
 import numpy as np
 
 from .. import __version__
-from ..controllers.registry import build_controller, preset, presets
+from ..controllers.registry import build_controller, preset, presets, spec_of
 from ..errors import ConfigError
 from ..io import atomic_write_text, to_jsonable, write_json
 from ..metrics import cycle_rms_error, evaluate
@@ -205,7 +205,8 @@ def _build(ctx: ArmContext, setup: ScenarioSetup, controller: str) -> Any:
 def run_config(ctx: ArmContext, setup: ScenarioSetup, scenario: str, controller_name: str,
                seed: int, controller: Any) -> dict[str, Any]:
     """Everything that defines one run, as JSON data (recorded with it, and hashed into
-    its id: a changed sizing rule, option or magnitude is a new run)."""
+    its id: a changed sizing rule, option, magnitude or controller kernel is a new
+    run)."""
     return to_jsonable({
         "arm": ctx.name, "scenario": scenario, "controller": controller_name,
         "seed": seed, "initial_error": initial_error(seed, int(ctx.plant.n_joints)),
@@ -213,7 +214,14 @@ def run_config(ctx: ArmContext, setup: ScenarioSetup, scenario: str, controller_
         "nominal_scale": setup.nominal_scale, "options": _options(ctx, setup, seed).to_dict(),
         "controller_params": {k: v for k, v in controller.get_params().items()
                               if k != "nominal"},
+        # the compiled step's name and source digest: an edited kernel is a new run
+        "kernel": _kernel_key(controller),
         "nsmc_version": __version__})
+
+
+def _kernel_key(controller: Any) -> str | None:
+    spec = spec_of(type(controller))
+    return spec.ref.key if spec is not None else None
 
 
 def run_id(config: dict[str, Any]) -> str:
