@@ -291,3 +291,29 @@ def test_a_damaged_point_file_is_run_again(tmp_path):
     assert again["n_run_now"] == 1 and again["n_runs"] == 2
     assert files[1].read_text() == sound
     assert again["rows"] == first["rows"]
+
+
+def test_a_second_suite_into_a_running_ones_folder_is_refused(tmp_path):
+    from nsmc.errors import ConfigError
+    from nsmc.experiments.sweep import folder_lock
+
+    out = tmp_path / "o"
+    out.mkdir()
+    with folder_lock(out, "suite"), pytest.raises(ConfigError) as exc:
+        run_suite(out, arms=["slotine_li"], scenarios=["nominal"], controllers=["pd"],
+                  mode=TINY, scheduler="synchronous", progress=False)
+    assert exc.value.field == "--out" and "no other suite" in exc.value.allowed
+    assert not list(out.glob("points/*.json"))
+
+
+def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys,
+                                                                 monkeypatch):
+    from nsmc.experiments import sweep
+
+    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT", 1.0)
+    out = tmp_path / "o"
+    code = main(["suite", "--arms", "slotine_li", "--scenarios", "nominal", "--controllers",
+                 "pd", "--scheduler", "tcp://127.0.0.1:9", "--no-progress", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "reachable Dask scheduler" in err[0]
+    assert not out.exists()
