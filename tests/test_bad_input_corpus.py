@@ -431,10 +431,8 @@ for _key, _bad in [("p1", -1.0), ("p1", np.nan), ("tau_max", (0.0, 1.0)),
                    ("viscous", (-1.0, 0.0)), ("friction_model", "nope")]:
     api(f"TwoLinkArmParams-{_key}-{_bad}",
         lambda k=_key, b=_bad: TwoLinkArm(TwoLinkArmParams(**{k: b})), _key)
-API.append(pytest.param(
-    "TwoLinkArmParams-payload--1.0", lambda: TwoLinkArm(TwoLinkArmParams(payload=-1.0)),
-    "payload", marks=pytest.mark.xfail(strict=True, reason="TwoLinkArmParams does not check "
-                                                           "payload >= 0 (configs do)")))
+api("TwoLinkArmParams-payload--1.0", lambda: TwoLinkArm(TwoLinkArmParams(payload=-1.0)),
+    "payload")
 for _kw, _field in [({"mu": -1.0}, "mu"), ({"mu": "x"}, "mu"), ({"Ts": 0.0}, "Ts"),
                     ({"U_max": (0.0, 1.0)}, "U_max"), ({"G_init": [[1.0], [2.0, 3.0]]},
                                                       "G_init"),

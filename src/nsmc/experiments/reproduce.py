@@ -16,6 +16,7 @@ from typing import Any
 
 from ..cli_format import HelpFormatter
 from ..errors import ConfigError
+from ..sim.simulator import run_samples
 from .cold_start import say_if_compiling
 from .paper import (
     CONTROLLERS,
@@ -95,6 +96,8 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    # the runs' size is refused before the note on compiling, so bad input stays one line
+    run_samples(scenario.duration, scenario.options(), 2)
     if not args.no_progress:
         say_if_compiling((sc.plant, sc.controller) for sc in scenario.scenarios(controllers))
     doc = reproduce(out, scenario, controllers, progress=not args.no_progress)

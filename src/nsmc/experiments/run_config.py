@@ -21,6 +21,7 @@ from typing import Any
 from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..figures import figure_group
+from ..sim.simulator import run_samples
 from ..trajectories import final_cycle
 from .cold_start import say_if_compiling
 from .config import load_config
@@ -91,6 +92,8 @@ def _main(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / sc.name
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder")
+    # the run's size is refused before the note on compiling, so bad input stays one line
+    run_samples(sc.duration, sc.options, int(sc.plant.n_joints))
     if not args.no_progress:
         say_if_compiling([(sc.plant, sc.controller)])
     doc = run_scenario(sc, out, progress=not args.no_progress)

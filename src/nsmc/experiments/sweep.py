@@ -167,6 +167,7 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
               progress: bool = True) -> dict[str, Any]:
     """Run (or resume) a sweep; returns the collected results."""
 
+    from ..sim.simulator import run_samples
     from .config import scenario_from_dict
 
     out = Path(out_dir)
@@ -179,6 +180,7 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
     for p in points:
         try:
             sc = scenario_from_dict(copy.deepcopy(p["config"]), base=Path(base))
+            run_samples(sc.duration, sc.options, int(sc.plant.n_joints))  # size limits
             runs.append((sc.plant, sc.controller))
         except ConfigError as exc:
             raise ConfigError(exc.field, exc.value,

@@ -417,6 +417,9 @@ class TwoLinkArmParams:
         if self.friction_model not in FRICTION_MODELS:
             raise ConfigError("arm.friction_model", self.friction_model,
                               f"one of {FRICTION_MODELS}")
+        # with_payload's own tolerance: removing what was added may leave -1e-16
+        if not (np.isfinite(self.payload) and self.payload >= -1e-12):
+            raise ConfigError("arm.payload", self.payload, "a mass >= 0 (kg)")
 
     @classmethod
     def paper(cls) -> TwoLinkArmParams:
