@@ -403,6 +403,48 @@ def test_robot_with_delay_applies_each_command_from_the_next_tick(tmp_path):
     assert _replay(log, sc.plant, sc.options.substeps, delay=True) <= 1e-12
 
 
+def test_a_controller_slow_to_start_does_not_trip_the_brake(tmp_path):
+    """Missed periods before the first command in time do not count towards braking;
+    once commands come, two missed in a row do (brake_after = 2)."""
+    from nsmc.deploy.robot_sim import RobotOptions, run_robot
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CONFIG.format(Ts=TS, duration=0.3))
+    sc = load_config(cfg)
+    ready = threading.Event()
+    where: dict = {}
+
+    def on_ready(address):
+        where["address"] = address
+        ready.set()
+
+    robot = threading.Thread(target=run_robot, args=(sc, ("127.0.0.1", 0), 0.3, tmp_path),
+                             kwargs={"options": RobotOptions(brake_after=2, wait=WAIT),
+                                     "on_ready": on_ready}, daemon=True)
+    robot.start()
+    assert ready.wait(WAIT)
+    bridge = UdpRobot(where["address"], 2)
+    bridge.connect(WAIT)
+    skipped, answered = 0, 0
+    while True:
+        st = bridge.read_state(WAIT)
+        if st is None or st.flags & (pk.STATE_END | pk.STATE_BRAKING):
+            break
+        if st.sequence < 10:  # still starting: ten periods without a command
+            skipped += 1
+            continue
+        if answered == 20:  # then stops answering
+            continue
+        bridge.write_command(st.sequence, np.zeros(2))
+        answered += 1
+    bridge.close()
+    robot.join(WAIT)
+    stats = json.loads((tmp_path / "robot_stats.json").read_text())
+    assert skipped == 10 and answered == 20
+    assert stats["missed_periods"] >= 10  # counted, but they did not brake
+    assert stats["braked"] and stats["brake_t"] >= 30 * TS - 1e-9
+
+
 # --- faults ---------------------------------------------------------------------------------
 def test_robot_killed_serve_stops_on_its_watchdog_and_keeps_its_log(config, tmp_path):
     robot, port = _start_robot(config, tmp_path / "robot", "--duration", "60",

@@ -21,7 +21,9 @@ as the simulator does. Commands:
   a busy machine), the schedule restarts from that moment (counted as
   ``robot_overruns``) instead of sending a burst of states whose deadlines have
   passed, which a real robot's clock would not do;
-* after ``brake_after`` missed periods in a row, or a STOP command, the robot
+* after ``brake_after`` missed periods in a row (counted from the first command that
+  came in time: until then the controller is still entering its loop and zero torque
+  is held), or a STOP command, the robot
   *brakes*: zero torque plus viscous damping (torque -D q', D = 0.1 s x tau_max per
   joint, 10 N m s/rad where tau_max is infinite), clipped to tau_max; its state
   packets carry ``STATE_BRAKING``. Braking latches until the run ends.
@@ -228,6 +230,7 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
     pending = np.zeros(m)  # with delay: the command applied from the next tick
     fresh = np.zeros(m)
     late = missed = in_row = overruns = 0
+    answering = False  # a command has come in time
     braking = False
     k_brake: int | None = None
     brake_reason = ""
@@ -346,9 +349,13 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                         integrated = True
                 if got:
                     in_row = 0
+                    answering = True
                 else:
                     missed += 1
-                    in_row += 1
+                    # braking protects against a controller that stops answering; before
+                    # its first command (it is still entering its loop) zero torque holds
+                    if answering:
+                        in_row += 1
                 if not integrated:
                     plant.hold(x, held, t_k, Ts, braking)
                 log["u"][k] = 0.0 if braking else held
