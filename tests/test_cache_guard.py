@@ -65,3 +65,30 @@ def test_two_controllers_are_two_cached_specialisations():
         assert np.array_equal(runs[name, "compiled"].u, runs[name, "python"].u)
     assert not np.array_equal(runs["nsmc", "compiled"].u, runs["smc", "compiled"].u)
     assert loop_ref(controller_specs()["nsmc"]).key != loop_ref(controller_specs()["smc"]).key
+
+
+def test_a_kernel_ref_type_outlives_the_dispatcher_it_was_made_for():
+    """numba interns types by key: a KernelRefType first made for a dispatcher that is
+    then collected (one rebuilt by unpickling in a worker) must still pickle, as the
+    loop's cache index does when it is saved."""
+    import gc
+
+    from numba import njit
+    from numba.core.serialize import dumps
+
+    from nsmc.compiled import KernelRefType
+
+    def make():
+        @njit
+        def f(x):
+            return x
+        return f
+
+    d = make()
+    first = KernelRefType(d, "probe:outlives")
+    del d
+    gc.collect()
+    again = KernelRefType(make(), "probe:outlives")
+    assert again is first  # interned
+    assert dumps(again)  # raised ReferenceError before
+    assert again.dispatcher.py_func.__name__ == "f"

@@ -270,6 +270,18 @@ class KernelRefType(types.Dispatcher):
         super().__init__(dispatcher)
         self.name = f"KernelRef({key})"
 
+    # numba interns types by key, so a later KernelRef of the same key gets the first
+    # instance: its dispatcher must outlive it (numba's own Dispatcher type keeps only
+    # a weak reference, and a dispatcher rebuilt by unpickling in a Dask worker can be
+    # collected, after which saving the loop's cache index failed with "underlying
+    # object has vanished")
+    def _store_object(self, obj: Any) -> None:
+        super()._store_object(obj)
+        self._strong = obj
+
+    def _get_object(self) -> Any:
+        return self._strong
+
     @property
     def key(self) -> str:  # type: ignore[override]
         return self.kernel_key
