@@ -276,7 +276,7 @@ class KernelRefType(types.Dispatcher):
     # collected, after which saving the loop's cache index failed with "underlying
     # object has vanished")
     def _store_object(self, obj: Any) -> None:
-        super()._store_object(obj)
+        super()._store_object(obj)  # type: ignore[misc]  # numba has no stubs for it
         self._strong = obj
 
     def _get_object(self) -> Any:
