@@ -92,3 +92,18 @@ def test_a_kernel_ref_type_outlives_the_dispatcher_it_was_made_for():
     assert again is first  # interned
     assert dumps(again)  # raised ReferenceError before
     assert again.dispatcher.py_func.__name__ == "f"
+
+
+def test_a_kernel_ref_type_pickles_as_its_dispatcher_and_key():
+    """Rebuilt from a pickle (as numba reads a cache index), the type is the interned one
+    and holds a live dispatcher."""
+    from numba.core.serialize import dumps, loads
+
+    from nsmc.compiled import KernelRef
+    from nsmc.controllers.pd import pd_step
+
+    ref = KernelRef("pd", pd_step)
+    t = loads(dumps(ref.numba_type))
+    assert t is ref.numba_type
+    assert t.dispatcher is pd_step
+    assert dumps(t)

@@ -31,6 +31,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -363,13 +364,14 @@ def test_robot_integrates_the_plant_between_ticks_with_commands_on_arrival(clean
     assert _replay(log, sc.plant, sc.options.substeps, delay=False) <= 1e-9
 
 
-def test_robot_with_delay_applies_each_command_from_the_next_tick(tmp_path):
-    """sim.delay = true: command k is in effect over period k+1 (whatever the timing)."""
+def _robot_thread(config_text: str, duration: float, out: Path, brake_after: int
+                  ) -> tuple[threading.Thread, Any, Any]:
+    """robot-sim in a thread of this process on a free port: (thread, scenario, its
+    address) once it listens."""
     from nsmc.deploy.robot_sim import RobotOptions, run_robot
 
-    cfg = tmp_path / "delayed.toml"
-    cfg.write_text(CONFIG.format(Ts=TS, duration=0.4).replace("substeps = 4\n",
-                                                              "substeps = 4\ndelay = true\n"))
+    cfg = out / "robot.toml"
+    cfg.write_text(config_text)
     sc = load_config(cfg)
     ready = threading.Event()
     where: dict = {}
@@ -378,12 +380,21 @@ def test_robot_with_delay_applies_each_command_from_the_next_tick(tmp_path):
         where["address"] = address
         ready.set()
 
-    robot = threading.Thread(target=run_robot, args=(sc, ("127.0.0.1", 0), 0.4, tmp_path),
-                             kwargs={"options": RobotOptions(brake_after=10**6, wait=WAIT),
+    robot = threading.Thread(target=run_robot, args=(sc, ("127.0.0.1", 0), duration, out),
+                             kwargs={"options": RobotOptions(brake_after=brake_after,
+                                                             wait=WAIT),
                                      "on_ready": on_ready}, daemon=True)
     robot.start()
     assert ready.wait(WAIT)
-    bridge = UdpRobot(where["address"], 2)
+    return robot, sc, where["address"]
+
+
+def test_robot_with_delay_applies_each_command_from_the_next_tick(tmp_path):
+    """sim.delay = true: command k is in effect over period k+1 (whatever the timing)."""
+    text = CONFIG.format(Ts=TS, duration=0.4).replace("substeps = 4\n",
+                                                      "substeps = 4\ndelay = true\n")
+    robot, sc, address = _robot_thread(text, 0.4, tmp_path, 10**6)
+    bridge = UdpRobot(address, 2)
     bridge.connect(WAIT)
     sent = {}
     while True:
@@ -406,24 +417,8 @@ def test_robot_with_delay_applies_each_command_from_the_next_tick(tmp_path):
 def test_a_controller_slow_to_start_does_not_trip_the_brake(tmp_path):
     """Missed periods before the first command in time do not count towards braking;
     once commands come, two missed in a row do (brake_after = 2)."""
-    from nsmc.deploy.robot_sim import RobotOptions, run_robot
-
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(CONFIG.format(Ts=TS, duration=0.3))
-    sc = load_config(cfg)
-    ready = threading.Event()
-    where: dict = {}
-
-    def on_ready(address):
-        where["address"] = address
-        ready.set()
-
-    robot = threading.Thread(target=run_robot, args=(sc, ("127.0.0.1", 0), 0.3, tmp_path),
-                             kwargs={"options": RobotOptions(brake_after=2, wait=WAIT),
-                                     "on_ready": on_ready}, daemon=True)
-    robot.start()
-    assert ready.wait(WAIT)
-    bridge = UdpRobot(where["address"], 2)
+    robot, _, address = _robot_thread(CONFIG.format(Ts=TS, duration=0.3), 0.3, tmp_path, 2)
+    bridge = UdpRobot(address, 2)
     bridge.connect(WAIT)
     skipped, answered = 0, 0
     while True:

@@ -271,16 +271,21 @@ class KernelRefType(types.Dispatcher):
         self.name = f"KernelRef({key})"
 
     # numba interns types by key, so a later KernelRef of the same key gets the first
-    # instance: its dispatcher must outlive it (numba's own Dispatcher type keeps only
-    # a weak reference, and a dispatcher rebuilt by unpickling in a Dask worker can be
-    # collected, after which saving the loop's cache index failed with "underlying
-    # object has vanished")
+    # instance: its dispatcher must outlive it. numba's own Dispatcher type keeps only
+    # a weak reference (and pickles it), and a dispatcher rebuilt by unpickling (a Dask
+    # worker, a cache index being read) can be collected at once, after which saving
+    # the loop's cache index failed with "underlying object has vanished".
     def _store_object(self, obj: Any) -> None:
         super()._store_object(obj)  # type: ignore[misc]  # numba has no stubs for it
         self._strong = obj
 
     def _get_object(self) -> Any:
         return self._strong
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # pickled as (dispatcher, key) and rebuilt through the constructor, so that the
+        # rebuilt type holds its dispatcher too and is interned like any other
+        return (_kernel_ref_type, (self._strong, self.kernel_key))
 
     @property
     def key(self) -> str:  # type: ignore[override]
@@ -291,6 +296,10 @@ class KernelRefType(types.Dispatcher):
 
     def __hash__(self) -> int:
         return hash(self.key)
+
+
+def _kernel_ref_type(dispatcher: Any, key: str) -> KernelRefType:
+    return KernelRefType(dispatcher, key)
 
 
 register_model(KernelRefType)(models.OpaqueModel)

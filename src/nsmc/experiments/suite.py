@@ -196,7 +196,7 @@ def _build(ctx: ArmContext, setup: ScenarioSetup, controller: str) -> Any:
     try:
         c = build_controller(controller, ctx.plant, Ts, reference=ctx.reference, **hyper)
         c.reset(0)
-    except (ConfigError, NotImplementedError) as exc:
+    except ConfigError as exc:
         raise NotApplicable(f"{type(exc).__name__}: {exc}") from None
     return c
 

@@ -33,7 +33,8 @@ _REFS: dict[str, KernelRef] = {}
 
 def loop_ref(spec) -> KernelRef:  # type: ignore[no-untyped-def]
     """The reference by which the compiled loop runs ``spec``'s step (a registered
-    :class:`~nsmc.controllers.registry.ControllerSpec`)."""
+    :class:`~nsmc.controllers.registry.ControllerSpec`). The loops' cache indexes hold
+    its type, pickled as (dispatcher, key) (:class:`~nsmc.compiled.KernelRefType`)."""
     ref = _REFS.get(spec.kind)
     if ref is None or ref.fn is not spec.kernel:
         ref = _REFS[spec.kind] = KernelRef(spec.kind, spec.kernel, files=ARM_KERNEL_SOURCES)
