@@ -108,6 +108,13 @@ def test_infinite_torque_limits_are_refused_naming_what_to_give():
     np.testing.assert_array_equal(c.get_params()["U_max"], [200.0, 80.0])
 
 
+@pytest.mark.parametrize("U", [np.inf, [100.0, np.inf], 0.0, -1.0])
+def test_for_joints_refuses_limits_it_cannot_size_from(U):
+    with pytest.raises(ConfigError, match="U_max") as e:
+        NSMC.for_joints(2, U_max=U)
+    assert "K_init" in str(e.value)  # says what to give instead
+
+
 def test_for_joints_is_the_same_rule():
     c = NSMC.for_joints(3, U_max=[10.0, 20.0, 30.0])
     p = c.get_params()

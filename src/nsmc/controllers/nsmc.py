@@ -552,6 +552,10 @@ class NSMC(Controller):
         """
         m = int(n_joints)
         U = np.broadcast_to(np.asarray(U_max, dtype=float), (m,)).copy()
+        if not (np.all(np.isfinite(U)) and np.all(U > 0)):
+            raise ConfigError("U_max", U.tolist(), "finite torque limits > 0 (N m) to size "
+                              "K from; for a plant without limits give K_init, K_min, "
+                              "K_max and U_max to NSMC(...) directly")
         kw: dict[str, Any] = dict(n_joints=m, U_max=U, **_gains_for(U, K_fraction))
         kw.update(overrides)
         return cls(**kw)
