@@ -177,11 +177,11 @@ def test_a_killed_suite_resumes_exactly(tmp_path):
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     points = out / "points"
     deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and len(list(points.glob("*.json"))) < 3:
+    while time.monotonic() < deadline and len(list(points.glob("[!.]*.json"))) < 3:
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    before = {p.name: p.stat().st_mtime_ns for p in points.glob("*.json")}
+    before = {p.name: p.stat().st_mtime_ns for p in points.glob("[!.]*.json")}
     assert 3 <= len(before) < 32, "the kill came too late to test anything"
     doc = run_suite(out, arms=["slotine_li"],
                     scenarios=["nominal", "delay", "ts_5ms", "multisine_disturbance"],
@@ -192,8 +192,8 @@ def test_a_killed_suite_resumes_exactly(tmp_path):
     assert doc["n_run_now"] == 32 - len(before)
     assert len(list(points.glob("*.json"))) == 32
     assert len(list((out / "runs").glob("*.npz"))) == 32
-    assert not list(points.glob(".tmp-*")) or all(  # a temp file the kill left is ignored
-        not p.name.endswith(".json") for p in points.glob(".tmp-*"))
+    # what the killed writers left half-written is gone: no temp file stays behind
+    assert not list(points.glob(".tmp-*")) and not list((out / "runs").glob(".tmp-*"))
     after = {p.name: p.stat().st_mtime_ns for p in points.glob("*.json")}
     assert all(after[n] == t for n, t in before.items())
     ids = [r["id"] for r in doc["runs"]]
@@ -291,6 +291,20 @@ def test_a_damaged_point_file_is_run_again(tmp_path):
     assert again["n_run_now"] == 1 and again["n_runs"] == 2
     assert files[1].read_text() == sound
     assert again["rows"] == first["rows"]
+
+
+def test_temp_files_a_killed_suite_left_are_removed_on_resume(tmp_path):
+    kw = dict(arms=["slotine_li"], scenarios=["nominal"], controllers=["pd"], mode=TINY,
+              scheduler="synchronous", progress=False, figures=False)
+    run_suite(tmp_path / "s", **kw)
+    left = [tmp_path / "s" / "points" / ".tmp-abc.json", tmp_path / "s" / "runs" / ".tmp-x.npz"]
+    for f in left:
+        f.write_bytes(b"half")
+    finished = {f: f.read_bytes() for f in (tmp_path / "s" / "runs").glob("[!.]*.npz")}
+    again = run_suite(tmp_path / "s", **kw)
+    assert again["n_run_now"] == 0
+    assert not any(f.exists() for f in left)
+    assert finished and all(f.read_bytes() == b for f, b in finished.items())
 
 
 def test_a_second_suite_into_a_running_ones_folder_is_refused(tmp_path):

@@ -43,7 +43,7 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-",
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TEMP_PREFIX,
                                suffix=path.suffix if suffix is None else suffix)
     os.close(fd)
     try:
@@ -53,6 +53,22 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+#: the prefix of atomic_path's temp files
+TEMP_PREFIX = ".tmp-"
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> int:
+    """Delete the temp files a killed writer left in ``folder`` (atomic_path's, never a
+    finished file); returns how many. Call it only while no other writer can be at
+    work there (e.g. under a sweep's or suite's folder lock)."""
+    n = 0
+    for f in Path(folder).glob(f"{TEMP_PREFIX}*"):
+        if f.is_file():
+            f.unlink(missing_ok=True)
+            n += 1
+    return n
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

@@ -28,7 +28,7 @@ from typing import Any
 from ..cli_format import HelpFormatter
 from ..controllers import NSMC, Controller
 from ..errors import ConfigError
-from ..io import atomic_write_text, write_json
+from ..io import atomic_write_text, remove_stale_temporaries, write_json
 from .paper import PaperScenario, controller_metrics, evaluate_claims
 from .sweep import check_scheduler, die_with_parent, folder_lock, scheduler_client
 
@@ -118,6 +118,7 @@ def run_study(out_dir: str | Path, *, duration: float = 40.0, scheduler: str = "
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
         with folder_lock(out, "claims-study"):
+            remove_stale_temporaries(out / "points")  # what a killed study was writing
             todo = []
             for p in pts:
                 p["id"] = point_id(p["point"])

@@ -50,7 +50,7 @@ import numpy as np
 from .. import __version__
 from ..controllers.registry import build_controller, preset, presets, spec_of
 from ..errors import ConfigError
-from ..io import atomic_write_text, to_jsonable, write_json
+from ..io import atomic_write_text, remove_stale_temporaries, to_jsonable, write_json
 from ..metrics import cycle_rms_error, evaluate
 from ..sim import SimOptions, SimulationResult, simulate_batch
 from .pipeline import Scenario, covers
@@ -426,6 +426,8 @@ def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
         (out / "points").mkdir(parents=True, exist_ok=True)
         (out / "runs").mkdir(parents=True, exist_ok=True)
         with folder_lock(out, "suite"):
+            for sub in ("points", "runs"):  # what a killed suite was writing
+                remove_stale_temporaries(out / sub)
             n_now = _execute(p, out, scheduler, client, workers, progress)
             t_runs = time.perf_counter() - t_start
             return write_outputs(p, out, n_run_now=n_now, wall_s=t_runs, figures=figures,

@@ -38,7 +38,7 @@ from typing import Any
 
 from ..cli_format import HelpFormatter
 from ..errors import ConfigError
-from ..io import atomic_write_text, to_jsonable, write_json
+from ..io import atomic_write_text, remove_stale_temporaries, to_jsonable, write_json
 from ..metrics import metric_names
 
 SCHEDULERS = ("processes", "threads", "synchronous")
@@ -193,6 +193,7 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
         with folder_lock(out):
+            remove_stale_temporaries(out / "points")  # what a killed sweep was writing
             return _run_locked(points, out, base, scheduler, client, workers, progress)
     finally:
         if client is not None:
