@@ -30,7 +30,13 @@ from ..controllers import NSMC, Controller
 from ..errors import ConfigError
 from ..io import atomic_write_text, remove_stale_temporaries, write_json
 from .paper import PaperScenario, controller_metrics, evaluate_claims
-from .sweep import check_scheduler, die_with_parent, folder_lock, scheduler_client
+from .sweep import (
+    add_scheduler_arguments,
+    check_scheduler,
+    compute_tasks,
+    folder_lock,
+    scheduler_client,
+)
 
 #: the readings and stabilisers crossed, each a hyperparameter of NSMC and its values
 GRID: dict[str, tuple[Any, ...]] = {
@@ -128,20 +134,7 @@ def run_study(out_dir: str | Path, *, duration: float = 40.0, scheduler: str = "
             tasks = [dask.delayed(run_point)(p["point"], p["overrides"], duration,
                                              str(p["file"]), dask_key_name=f"reading-{p['id']}")
                      for p in todo]
-            kw: dict[str, Any] = {}
-            if client is None:
-                kw["scheduler"] = scheduler
-                if scheduler == "processes":
-                    kw["initializer"] = die_with_parent
-                    if workers:
-                        kw["num_workers"] = workers
-            if tasks and progress and client is None:
-                from dask.diagnostics import ProgressBar
-
-                with ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr):
-                    dask.compute(*tasks, **kw)
-            elif tasks:
-                dask.compute(*tasks, **kw)
+            compute_tasks(tasks, scheduler, client, workers, progress, "reading")
             rows = [json.loads(p["file"].read_text()) for p in pts]
             result = {"duration": duration, "grid": {k: list(v) for k, v in grid.items()},
                       "n_points": len(pts), "n_run_now": len(todo), "points": rows}
@@ -202,11 +195,7 @@ def register(sub: Any) -> None:
                    help="output folder (default %(default)s)")
     p.add_argument("--duration", metavar="S", type=float, default=40.0,
                    help="simulated seconds per run (default %(default)s)")
-    p.add_argument("--scheduler", default="processes",
-                   help="processes, threads, synchronous or tcp://host:port "
-                        "(default %(default)s)")
-    p.add_argument("--workers", metavar="N", type=int, default=None,
-                   help="local worker processes (default: one per core)")
+    add_scheduler_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 

@@ -30,14 +30,12 @@ resumes with nothing lost or duplicated. At the end: ``suite.json``, ``suite.csv
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import functools
 import hashlib
 import io
 import json
 import math
-import sys
 import threading
 import time
 from collections.abc import Sequence
@@ -65,7 +63,13 @@ from .suite_scenarios import (
     suite_scenario,
     suite_scenarios,
 )
-from .sweep import check_scheduler, die_with_parent, folder_lock, scheduler_client
+from .sweep import (
+    add_scheduler_arguments,
+    check_scheduler,
+    compute_tasks,
+    folder_lock,
+    scheduler_client,
+)
 
 #: the metrics of a suite row, in CSV order: the issue's columns first (worst_cycle_rms
 #: is the registry's worst_cycle_rms_error), then the others that the saved runs
@@ -450,30 +454,7 @@ def _execute(p: Plan, out: Path, scheduler: str, client: Any, workers: int | Non
                                     dask_key_name=f"cell-{c['arm']}-{c['scenario']}-"
                                                   f"{c['controller']}")
              for c in todo]
-    if client is not None:
-        futures = client.compute(tasks)
-        if progress:
-            from distributed import as_completed
-            from tqdm import tqdm
-
-            for f in tqdm(as_completed(futures), total=len(futures), desc="suite",
-                          unit="cell", file=sys.stderr):
-                f.result()
-        counts = client.gather(futures)
-        return int(sum(counts))
-    kw: dict[str, Any] = {"scheduler": scheduler}
-    if scheduler == "processes":
-        kw["initializer"] = die_with_parent
-        if workers:
-            kw["num_workers"] = workers
-    bar: Any = contextlib.nullcontext()
-    if progress:
-        from dask.diagnostics import ProgressBar
-
-        bar = ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr)
-    with bar:
-        counts = dask.compute(*tasks, **kw)
-    return int(sum(counts))
+    return int(sum(compute_tasks(tasks, scheduler, client, workers, progress, "cell")))
 
 
 # --- outputs -------------------------------------------------------------------------
@@ -566,11 +547,7 @@ def register(sub: Any) -> None:
                    help="comma-separated controller presets (default: every registered one)")
     p.add_argument("--seeds", metavar="N", type=int, default=None,
                    help="Monte Carlo runs per cell (default: the mode's)")
-    p.add_argument("--scheduler", default="processes",
-                   help="processes | threads | synchronous | tcp://host:port "
-                        "(default %(default)s)")
-    p.add_argument("--workers", metavar="N", type=int, default=None,
-                   help="local worker processes (default: all cores)")
+    add_scheduler_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.set_defaults(func=_main)

@@ -144,6 +144,49 @@ def die_with_parent() -> None:
         pass
 
 
+def compute_tasks(tasks: list[Any], scheduler: str, client: Any, workers: int | None,
+                  progress: bool, what: str = "task") -> list[Any]:
+    """Run ``dask.delayed`` tasks and return their results, in order: on ``client`` (a
+    distributed scheduler, from :func:`scheduler_client`) with a bar of finished tasks,
+    else on the local ``scheduler`` (processes die with this one) with dask's bar; bars
+    on stderr."""
+    import dask
+
+    if not tasks:
+        return []
+    if client is not None:
+        futures = client.compute(tasks)
+        if progress:
+            from distributed import as_completed
+            from tqdm import tqdm
+
+            for f in tqdm(as_completed(futures), total=len(futures), desc=what,
+                          unit=what, file=sys.stderr):
+                f.result()
+        return list(client.gather(futures))
+    kw: dict[str, Any] = {"scheduler": scheduler}
+    if scheduler == "processes":
+        kw["initializer"] = die_with_parent  # workers die with this process
+        if workers:
+            kw["num_workers"] = workers
+    bar: Any = contextlib.nullcontext()
+    if progress:
+        from dask.diagnostics import ProgressBar
+
+        bar = ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr)
+    with bar:
+        return list(dask.compute(*tasks, **kw))
+
+
+def add_scheduler_arguments(p: Any) -> None:
+    """The ``--scheduler`` and ``--workers`` options of the commands that run on Dask."""
+    p.add_argument("--scheduler", metavar="NAME", default="processes",
+                   help="processes | threads | synchronous | tcp://host:port "
+                        "(default %(default)s)")
+    p.add_argument("--workers", metavar="N", type=int, default=None,
+                   help="local worker processes (default: all cores)")
+
+
 @contextlib.contextmanager
 def folder_lock(out: Path, what: str = "sweep") -> Iterator[None]:
     """Hold an exclusive lock on ``out/.<what>.lock`` (ConfigError if another ``what``
@@ -215,23 +258,9 @@ def _run_locked(points: list[dict[str, Any]], out: Path, base: str | Path, sched
                   f"{aside.name}, running the point again", file=sys.stderr)
         if not p["file"].exists():
             todo.append(p)
-    kw: dict[str, Any] = {}
     tasks = [dask.delayed(run_point)(p["config"], str(base), str(p["file"]),
                                      dask_key_name=f"point-{p['id']}") for p in todo]
-    if tasks:
-        if client is None:
-            kw["scheduler"] = scheduler
-            if scheduler == "processes":
-                kw["initializer"] = die_with_parent  # workers die with this process
-                if workers:
-                    kw["num_workers"] = workers
-        if progress and client is None:
-            from dask.diagnostics import ProgressBar
-
-            with ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr):
-                dask.compute(*tasks, **kw)
-        else:
-            dask.compute(*tasks, **kw)
+    compute_tasks(tasks, scheduler, client, workers, progress, "point")
     rows = []
     for p in points:
         doc = json.loads(p["file"].read_text())
@@ -273,11 +302,7 @@ def register(sub: Any) -> None:
     p.add_argument("config", help="scenario config with a [sweep] table (TOML)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<name>/)")
-    p.add_argument("--scheduler", metavar="NAME", default="processes",
-                   help="processes | threads | synchronous | tcp://host:port "
-                        "(default %(default)s)")
-    p.add_argument("--workers", metavar="N", type=int, default=None,
-                   help="local worker processes (default: all cores)")
+    add_scheduler_arguments(p)
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (nor the note that kernels are being compiled)")
     p.set_defaults(func=_main)
