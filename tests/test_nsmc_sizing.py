@@ -15,7 +15,6 @@ from nsmc.controllers.nsmc import (
     K_FRACTION,
     NN1_SCALE_FRACTION,
     faithful_sizing,
-    recommended_sizing,
 )
 from nsmc.controllers.paper_values import PAPER_K_INIT, PAPER_K_MAX, PAPER_K_MIN
 from nsmc.controllers.registry import build_controller
@@ -139,7 +138,7 @@ def test_stabilisers_off_are_the_printed_rule():
 
 @pytest.mark.parametrize("kw", [dict(nn1_step="normalised"), dict(nn1_leak=0.05),
                                 dict(nn1_leak=0.5, nn1_leak_rule="e"),
-                                dict(nn1_dead_zone=0.05), dict(nn1_weight_max=0.02)])
+                                dict(nn1_dead_zone=0.05), dict(nn1_weight_max=0.015)])
 def test_each_stabiliser_changes_the_learning(kw):
     _, a = _run()
     c, b = _run(**kw)
@@ -148,11 +147,12 @@ def test_each_stabiliser_changes_the_learning(kw):
 
 
 def test_weight_projection_bounds_every_weight():
-    c, r = _run(nn1_weight_max=0.02)
+    free, r_free = _run()
+    assert np.abs(free.get_state()["W_y"]).max() > 0.015  # beyond the bound below
+    c, r = _run(nn1_weight_max=0.015)
     s = c.get_state()
-    assert np.abs(s["W_z"]).max() <= 0.02 and np.abs(s["W_y"]).max() <= 0.02
-    _, free = _run()
-    assert np.abs(NSMC.recommended(ARM, REF).reset(0).get_state()["W_z"]).max() <= 0.01
+    assert max(np.abs(s["W_z"]).max(), np.abs(s["W_y"]).max()) <= 0.015
+    assert not np.array_equal(r.u, r_free.u)  # the projection acted on the way
 
 
 def test_full_dead_zone_freezes_nn1():
@@ -218,9 +218,17 @@ def test_any_arm_refuses_unknown_arms(capsys):
     assert "arm" in capsys.readouterr().err
 
 
-def test_arm_presets_are_sized_without_tuning():
-    """Every standard arm's recommended NSMC comes from the same rule (no per-arm values)."""
-    p = arm("lewis")
+@pytest.mark.parametrize("name", ["paper", "slotine_li", "pelican", "lewis"])
+def test_a_config_kind_is_the_api_rule_on_every_arm(name):
+    """nsmc_recommended (and its twin) from a config is NSMC.recommended(plant, reference)
+    (NSMC.model_free(...)) with the same values, on each standard two-link arm."""
+    p = arm(name)
     plant, ref = p.make_plant(), p.make_reference()
-    assert recommended_sizing(plant, ref)["U_max"].tolist() == (
-        NN1_SCALE_FRACTION * np.asarray(plant.tau_max)).tolist()
+    for kind, api in (("nsmc_recommended", NSMC.recommended),
+                      ("nsmc_recommended_model_free", NSMC.model_free)):
+        a = build_controller(kind, plant, p.Ts, reference=ref).get_params()
+        b = api(plant, ref, Ts=p.Ts).get_params()
+        assert a.keys() == b.keys()
+        for k in a:
+            np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
+        np.testing.assert_allclose(a["U_max"], NN1_SCALE_FRACTION * np.asarray(plant.tau_max))
