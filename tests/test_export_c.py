@@ -153,7 +153,7 @@ NSMC_OPTIONS = {
     "sigma_leak": dict(nn1_leak=0.02),
     "e_leak": dict(nn1_leak=0.02, nn1_leak_rule="e"),
     "dead_zone": dict(nn1_dead_zone=0.01),
-    "weight_max": dict(nn1_weight_max=0.02),
+    "weight_max": dict(nn1_weight_max=0.012),  # binds: free weights pass 0.019 within 1 s
     "frozen_nn1": dict(learn_nn1=False),
 }
 
