@@ -211,11 +211,32 @@ def test_any_arm_command_measures_and_writes_the_table(tmp_path):
     assert "old" not in text and "`pelican`" in text and text.endswith("rest\n")
 
 
-def test_any_arm_refuses_unknown_arms(capsys):
+@pytest.mark.parametrize("argv, field", [
+    (["--arms", "nope"], "arm"), (["--set", "nope=1"], "--set"), (["--set", "mu"], "--set"),
+    (["--set", "mu=-1.0"], "nsmc.mu"), (["--nn1-scale", "0"], "--nn1-scale"),
+    (["--cycles", "2"], "--cycles")])
+def test_any_arm_refuses_bad_options(tmp_path, capsys, argv, field):
     from nsmc.cli import main
 
-    assert main(["any-arm", "--arms", "nope"]) == 2
-    assert "arm" in capsys.readouterr().err
+    out = tmp_path / "o"
+    assert main(["any-arm", "--arms", "pelican", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and field in err[0], err
+    assert not out.exists()
+
+
+def test_any_arm_settings_reach_the_controller_not_the_twin():
+    """--set changes the NSMC (and would change a twin's gains too); --nn1-scale sets
+    NN1's scale only: the twin's run is the rule's twin either way."""
+    from nsmc.experiments.any_arm import evaluate_arm, parse_settings
+
+    p = arm("pelican")
+    over = parse_settings(['nn1_step="normalised"'])
+    assert over == {"nn1_step": "normalised"}
+    base = evaluate_arm(p, cycles=4, seeds=0)
+    var = evaluate_arm(p, cycles=4, seeds=0, nn1_scale=0.3, **over)
+    assert var["twin_cycle_rms"] == base["twin_cycle_rms"]
+    assert var["cycle_rms"] != base["cycle_rms"]
 
 
 @pytest.mark.parametrize("name", ["paper", "slotine_li", "pelican", "lewis"])

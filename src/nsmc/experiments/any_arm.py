@@ -17,16 +17,19 @@ figures behind each target (worst joint shown):
   (target: none);
 
 with the transient beside them (the first cycle's RMS error and the cycles until every
-joint is within 2x of its final cycle). ``--doc FILE`` rewrites the table between the
-markers ``<!-- any-arm:begin -->`` and ``<!-- any-arm:end -->`` of FILE.
+joint is within 2x of its final cycle). ``--set KEY=VALUE`` and ``--nn1-scale F``
+measure a variant beside the rule (a study, not the preset). ``--doc FILE`` rewrites the
+table between the markers ``<!-- any-arm:begin -->`` and ``<!-- any-arm:end -->`` of FILE.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -53,9 +56,16 @@ def _cycles(r: Any, period: float, fn: Any) -> np.ndarray:
 
 
 def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 0.1,
-                 seeds: int = 10, max_error: float = 0.2, **overrides: Any) -> dict[str, Any]:
-    """The targets' figures for the recommended NSMC on one arm (JSON-ready)."""
+                 seeds: int = 10, max_error: float = 0.2, nn1_scale: float | None = None,
+                 **overrides: Any) -> dict[str, Any]:
+    """The targets' figures for the recommended NSMC on one arm (JSON-ready).
+
+    ``overrides`` change NSMC hyperparameters of both the controller and its twin (NN1
+    options do nothing in the twin); ``nn1_scale`` sets NN1's U_max to that fraction of
+    the arm's torque limits instead of the rule's 0.5."""
     plant, ref = preset.make_plant(), preset.make_reference()
+    if nn1_scale is not None:
+        overrides = {**overrides, "U_max": nn1_scale * np.asarray(plant.tau_max, float)}
     m = int(plant.n_joints)
     opts = SimOptions(Ts=preset.Ts)
     duration = cycles * preset.period
@@ -157,6 +167,26 @@ def write_doc(path: Path, text: str) -> None:
     atomic_write_text(path, doc[:a] + "\n" + text + doc[b:])
 
 
+def parse_settings(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs (VALUE in TOML syntax: 0.1, "normalised", true, inf) as NSMC
+    hyperparameters; ConfigError naming ``--set`` for a malformed pair or unknown key."""
+    names = NSMC.param_names()
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        try:
+            out[key] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            sep = ""
+        if not sep:
+            raise ConfigError("--set", item, 'KEY=VALUE with a TOML value (0.1, "x", true)')
+        if key not in names or key == "n_joints":
+            keys = ", ".join(n for n in names if n != "n_joints")
+            raise ConfigError("--set", item, f"a key of NSMC: {keys}")
+    return out
+
+
 def _main(args: argparse.Namespace) -> int:
     names = list(arms()) if args.arms is None else [s for s in args.arms.split(",") if s]
     presets = [arm(n) for n in names]  # ConfigError names an unknown arm
@@ -164,17 +194,27 @@ def _main(args: argparse.Namespace) -> int:
         raise ConfigError("--seeds", args.seeds, "an integer >= 0")
     if args.cycles < SKIP + 1:
         raise ConfigError("--cycles", args.cycles, f"an integer >= {SKIP + 1}")
+    overrides = parse_settings(args.set or [])
+    if args.nn1_scale is not None and not (math.isfinite(args.nn1_scale)
+                                           and args.nn1_scale > 0):
+        raise ConfigError("--nn1-scale", args.nn1_scale, "a fraction of tau_max > 0")
+    for p in presets:  # a bad setting is refused before anything runs
+        plant = p.make_plant()
+        NSMC.recommended(plant, p.make_reference(), Ts=p.Ts, **overrides).reset(0)
     out = Path(args.out)
     rows = []
     for p in presets:
         t0 = time.perf_counter()
-        rows.append(evaluate_arm(p, cycles=args.cycles, seeds=args.seeds))
+        rows.append(evaluate_arm(p, cycles=args.cycles, seeds=args.seeds,
+                                 nn1_scale=args.nn1_scale, **overrides))
         if not args.quiet:
             print(f"nsmc any-arm: {p.name} done in {time.perf_counter() - t0:.1f} s",
                   file=sys.stderr)
     command = "nsmc any-arm" + (f" --arms {args.arms}" if args.arms else "") + (
         f" --cycles {args.cycles}" if args.cycles != 10 else "") + (
-        f" --seeds {args.seeds}" if args.seeds != 10 else "")
+        f" --seeds {args.seeds}" if args.seeds != 10 else "") + (
+        f" --nn1-scale {args.nn1_scale:g}" if args.nn1_scale is not None else "") + "".join(
+        f" --set {x}" for x in (args.set or []))
     text = table(rows, command)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "any_arm.json", json.dumps({"rows": rows}, indent=1))
@@ -198,5 +238,10 @@ def register(sub: Any) -> None:
     p.add_argument("--out", default="results/any_arm", help="output folder "
                    "(default %(default)s)")
     p.add_argument("--doc", default=None, help="also rewrite the table in this markdown file")
+    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=None,
+                   help="an NSMC hyperparameter for the controller and its twin, e.g. "
+                        "nn1_step=\"normalised\" (repeatable; a study beside the rule)")
+    p.add_argument("--nn1-scale", metavar="F", type=float, default=None,
+                   help="NN1's U_max as this fraction of tau_max (the rule: 0.5)")
     p.add_argument("--quiet", action="store_true", help="no per-arm progress lines")
     p.set_defaults(func=_main)
