@@ -47,7 +47,8 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
 ``nn1_leak``, ``nn1_leak_rule``
     A leak on every NN1 weight, W += ... - mu sigma W (``"sigma"``-modification) or
     - mu sigma |U_c / U_max| W (``"e"``-modification, leak only while there is an
-    error signal); 0 off.
+    error signal); 0 off. With the normalised step, mu in the leak is the hidden
+    layer's step, mu / (1 + |Z|^2), for both layers.
 ``nn1_dead_zone``
     No learning from output j while |U_c,j| < nn1_dead_zone x U_max,j (a dead zone on
     the error signal); 0 off.

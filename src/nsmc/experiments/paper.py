@@ -56,6 +56,7 @@ import numpy as np
 from .. import __version__, plots
 from .. import metrics as mt
 from ..controllers import NSMC, PD, SMC, ComputedTorque, Controller
+from ..controllers.nsmc import MODEL_FREE
 from ..controllers.paper_values import PAPER_G_INIT, PAPER_K_INIT
 from ..controllers.registry import build_controller, presets
 from ..errors import ConfigError
@@ -184,7 +185,7 @@ class PaperScenario:
             return SMC(nominal=self.nominal(), switching=name[4:], G=PAPER_G_INIT,
                        K=PAPER_K_INIT)
         if name == "smc_model_free":  # the faithful form's twin: the published gains
-            return NSMC.paper(Ts=self.Ts, use_nn1=False, learn_nn1=False, adapt_nn2=False)
+            return NSMC.paper(Ts=self.Ts, **MODEL_FREE)
         if name == "nsmc":
             return NSMC.paper(Ts=self.Ts)
         if name == "nsmc_recommended":
