@@ -23,6 +23,7 @@ COMMANDS = [
     "nsmc.experiments.sweep",
     "nsmc.experiments.table",
     "nsmc.experiments.any_arm",
+    "nsmc.experiments.any_arm_study",
     "nsmc.experiments.claims_study",
     "nsmc.experiments.suite",
     "nsmc.deploy.export_cli",

@@ -17,7 +17,11 @@ figures behind each target (worst joint shown):
   (target: none);
 
 with the transient beside them (the first cycle's RMS error and the cycles until every
-joint is within 2x of its final cycle). ``--set KEY=VALUE`` and ``--nn1-scale F``
+joint is within 2x of its final cycle). A second table gives, from each arm's model
+(which the controller never sees), the two quantities the outcome depends on: the
+equivalent control's peak over the reference as a fraction of NN1's output scale, and
+the sliding loop's slowest rate h'(0) G_v K / M_jj (1/s) that NN1's learning competes
+with (:func:`arm_characteristics`). ``--set KEY=VALUE`` and ``--nn1-scale F``
 measure a variant beside the rule (a study, not the preset). ``--doc FILE`` rewrites the
 table between the markers ``<!-- any-arm:begin -->`` and ``<!-- any-arm:end -->`` of FILE.
 """
@@ -40,7 +44,7 @@ from ..cli_format import HelpFormatter
 from ..controllers import NSMC
 from ..errors import ConfigError
 from ..io import atomic_write_text
-from ..plants.arms import ArmPreset, arm, arms
+from ..plants.arms import ArmPreset, arm, arms, feasibility
 from ..report import num
 from ..sim import SimOptions, simulate
 
@@ -68,7 +72,9 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
         overrides = {**overrides, "U_max": nn1_scale * np.asarray(plant.tau_max, float)}
     m = int(plant.n_joints)
     opts = SimOptions(Ts=preset.Ts)
-    duration = cycles * preset.period
+    # whole samples covering every cycle (a period off the sample grid, as 2 pi s, would
+    # otherwise leave the last cycle a fraction of a sample short, and uncounted)
+    duration = (math.ceil(cycles * preset.period / preset.Ts - 1e-6) + 1) * preset.Ts
 
     def run(c: NSMC, e0: Any, seed: int = 0) -> Any:
         return simulate(plant, c, ref, duration, options=opts, initial_error=e0, seed=seed)
@@ -86,6 +92,7 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
         tau = plant.tau_max
         rms, rms_t = _cycles(a, preset.period, mt.rms_error), _cycles(b, preset.period,
                                                                       mt.rms_error)
+        assert len(rms) == cycles, (len(rms), cycles)
         ch, ch_t = (_cycles(a, preset.period, mt.chattering_index),
                     _cycles(b, preset.period, mt.chattering_index))
         sat = _cycles(a, preset.period, lambda r, w: mt.saturation_fraction(r, tau, w))
@@ -106,8 +113,43 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
         if not r.success:
             diverged.append({"seed": k, "initial_error": err.tolist(), "message": r.message})
     out.update(seeds=seeds, max_error=max_error, diverged=diverged)
+    out.update(arm_characteristics(preset, nsmc))
     out["meets"] = _meets(out)
     return _jsonable(out)
+
+
+def arm_characteristics(preset: ArmPreset, controller: NSMC) -> dict[str, Any]:
+    """What the outcome depends on that the sizing rule cannot see (it needs the model):
+
+    - ``ueq_vs_nn1_scale``: max over one reference period of |M(q_d) q_d'' + h(q_d,
+      q_d')| / U_max per joint (the equivalent control NN1 must reach, over its output
+      scale; near 1 NN1's output sigmoid must saturate to represent it);
+    - ``sliding_rate``: min over the period of h'(0) G_v K_jj / M_jj(q_d) per joint
+      (1/s), with h'(0) = 1/2 and G_v, K the initial velocity coefficient and gain: the
+      rate at which the sliding loop removes a torque error, against which the learning
+      loop's gain must stay small;
+    - ``reference_rate``: max |q_d''| / max |q_d'| per joint (rad/s; a sinusoid's
+      angular frequency).
+    """
+    from ..trajectories import reference_bounds
+
+    plant, ref = preset.make_plant(), preset.make_reference()
+    m = int(plant.n_joints)
+    p = controller.get_params()
+    U = np.broadcast_to(np.asarray(p["U_max"], float), (m,))
+    G = np.asarray(p["G_init"], float)
+    K = np.asarray(p["K_init"], float)
+    peak = np.asarray(feasibility(preset, samples=200)["peak_torque"])
+    t = np.arange(50) * (preset.period / 50)
+    qd = np.asarray(ref.evaluate(t)[0], float)
+    mass: Any = getattr(plant, "mass_matrix", None)  # every standard arm has its model
+    Mjj = (np.array([np.diag(np.asarray(mass(q), dtype=float)) for q in qd]).max(axis=0)
+           if mass is not None else np.full(m, np.nan))
+    b = reference_bounds(ref)
+    dq = np.maximum(np.asarray(b.dq, float), 1e-12)
+    return {"ueq_vs_nn1_scale": (peak / U).tolist(),
+            "sliding_rate": (0.5 * np.diag(G[:, m:]) * np.diag(K) / Mjj).tolist(),
+            "reference_rate": (np.asarray(b.ddq, float) / dq).tolist()}
 
 
 def _meets(d: dict[str, Any]) -> dict[str, bool]:
@@ -151,6 +193,14 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
             cell(d, "worst_vs_final"),
             cell(d, "saturation", lambda v: f"{100 * v:.2g} %"),
             cell(d, "chattering_vs_twin"), div, *extra]) + " |")
+    lines += ["", "Each arm's model (which the controller does not see; "
+              "`arm_characteristics`), per joint:", "",
+              "| arm | equivalent control peak / NN1 scale | sliding loop's slowest rate "
+              "(1/s) | reference rate max q_d'' / max q_d' (rad/s) |", "|---" * 4 + "|"]
+    for d in rows:
+        lines.append(f"| `{d['arm']}` | " + " | ".join(
+            " / ".join(f"{x:.2g}" for x in d[k])
+            for k in ("ueq_vs_nn1_scale", "sliding_rate", "reference_rate")) + " |")
     return "\n".join(lines) + "\n"
 
 

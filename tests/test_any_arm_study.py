@@ -1,0 +1,102 @@
+"""nsmc any-arm-study (variants of the recommended rule on the standard arms) and the
+arm characteristics beside the any-arm table."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from nsmc.controllers import NSMC
+from nsmc.errors import ConfigError
+from nsmc.experiments import any_arm_study as study
+from nsmc.experiments.any_arm import arm_characteristics, evaluate_arm
+from nsmc.plants.arms import arm
+
+GRID = {"nn1_scale": (0.5, 1.0), "state_input_scale": (1.0, 1.5)}
+
+
+def test_study_runs_each_pair_resumes_and_ranks(tmp_path):
+    out = tmp_path / "s"
+    res = study.run_study(out, arm_names=["pelican"], cycles=4, scheduler="synchronous",
+                          progress=False, grid=GRID)
+    assert res["n_points"] == 4 and res["n_run_now"] == 4
+    # each cell is evaluate_arm's figures for that point, recomputed here
+    row = next(r for r in res["points"]
+               if r["point"] == {"nn1_scale": 1.0, "state_input_scale": 1.5})
+    p = arm("pelican")
+    im = np.array(NSMC.recommended(p.make_plant(), p.make_reference()).input_max, float)
+    im[4:] *= 1.5
+    d = evaluate_arm(p, cycles=4, seeds=0, nn1_scale=1.0, input_max=im)
+    run = row["runs"]["pelican"]
+    for k in study.TARGET_KEYS:
+        assert run["worst"][k] == pytest.approx(float(np.max(d[k])), rel=1e-12)
+        assert run["meets"][k] == d["meets"][k]
+    assert row["met"] == sum(run["meets"].values())
+    # the input scale reached the controller: its runs differ from the rule's
+    rule = next(r for r in res["points"]
+                if r["point"] == {"nn1_scale": 1.0, "state_input_scale": 1.0})
+    assert rule["runs"]["pelican"]["worst"] != run["worst"]
+    md = (out / "any_arm_study.md").read_text()
+    assert "4 variants of the recommended rule on 1 arms" in md
+    ranked = [r["met"] for r in json.loads((out / "any_arm_study.json").read_text())["points"]]
+    assert len(ranked) == 4
+    # resume: nothing to run; a damaged point file is run again
+    files = sorted((out / "points").glob("*.json"))
+    assert len(files) == 4
+    files[0].write_text("{")
+    again = study.run_study(out, arm_names=["pelican"], cycles=4, scheduler="synchronous",
+                            progress=False, grid=GRID)
+    assert again["n_run_now"] == 1
+    assert [r["met"] for r in again["points"]] == [r["met"] for r in res["points"]]
+
+
+@pytest.mark.parametrize("kw, field", [
+    ({"arm_names": ["nope"]}, "arm"), ({"cycles": 3}, "--cycles"),
+    ({"scheduler": "nope"}, "--scheduler"),
+    ({"grid": {"mu": (-1.0,)}}, "nsmc.mu")])
+def test_study_refuses_bad_input_before_running(tmp_path, kw, field):
+    out = tmp_path / "s"
+    args = {"arm_names": ["pelican"], "cycles": 4, "scheduler": "synchronous",
+            "progress": False, "grid": GRID, **kw}
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        study.run_study(out, **args)
+    assert not out.exists()
+
+
+def test_study_cli_bad_arm_is_one_line_exit_2(tmp_path, capsys):
+    from nsmc.cli import main
+
+    out = tmp_path / "o"
+    assert main(["any-arm-study", "--arms", "nope", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "arm" in err[0], err
+    assert not out.exists()
+
+
+def test_characteristics_match_the_lewis_arms_point_masses():
+    """Lewis's links are point masses m1 = 0.8, m2 = 2.3 kg at 1 m: M_22 = m2 for every
+    q, and M_11 = m1 + 2 m2 + 2 m2 cos q2 is largest at q2 = 0, which the reference
+    q2 = cos t passes (the characteristics sample 50 instants a period: within 0.3 %)."""
+    p = arm("lewis")
+    c = NSMC.recommended(p.make_plant(), p.make_reference())
+    ch = arm_characteristics(p, c)
+    K = np.diag(np.asarray(c.K_init, float))
+    assert ch["sliding_rate"][1] == pytest.approx(0.5 * 1.0 * K[1] / 2.3, rel=1e-9)
+    m1, m2 = 0.8, 2.3
+    M11_max = m1 + 2 * m2 + 2 * m2
+    assert ch["sliding_rate"][0] == pytest.approx(0.5 * K[0] / M11_max, rel=3e-3)
+    # the reference q_d = (sin t, cos t): max q_d'' / max q_d' = 1 rad/s on both joints
+    np.testing.assert_allclose(ch["reference_rate"], [1.0, 1.0], rtol=1e-3)
+    # the equivalent control's peak over NN1's scale is the feasibility peak over U_max
+    from nsmc.plants.arms import feasibility
+
+    peak = np.asarray(feasibility(p, samples=200)["peak_torque"])
+    np.testing.assert_allclose(ch["ueq_vs_nn1_scale"], peak / np.asarray(c.U_max))
+
+
+def test_any_arm_counts_every_cycle_of_a_period_off_the_sample_grid():
+    """Lewis's period 2 pi s is no whole number of 2 ms samples: four cycles are four."""
+    d = evaluate_arm(arm("lewis"), cycles=4, seeds=0)
+    assert d["success"] and len(d["cycle_rms"]) == 4
