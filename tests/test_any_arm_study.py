@@ -100,3 +100,89 @@ def test_any_arm_counts_every_cycle_of_a_period_off_the_sample_grid():
     """Lewis's period 2 pi s is no whole number of 2 ms samples: four cycles are four."""
     d = evaluate_arm(arm("lewis"), cycles=4, seeds=0)
     assert d["success"] and len(d["cycle_rms"]) == 4
+
+
+# --- nsmc any-arm --config: a user's own arm -------------------------------------------
+CONFIG = """
+[plant]
+kind = "arm"
+name = "pelican"
+
+[reference]
+kind = "quintic"
+waypoints = [[0.0, 0.0], [0.5, 0.3]]
+move_time = 0.5
+dwell = 0.25
+
+[sim]
+Ts = 0.002
+substeps = 2
+"""
+
+
+def test_any_arm_config_runs_the_configs_plant_reference_and_timing(tmp_path):
+    from nsmc.cli import main
+    from nsmc.experiments.any_arm import preset_from_config
+    from nsmc.plants.arms import ArmPreset
+    from nsmc.trajectories import QuinticPointToPoint
+
+    cfg = tmp_path / "mine.toml"
+    cfg.write_text(CONFIG)
+    ref = QuinticPointToPoint(waypoints=((0.0, 0.0), (0.5, 0.3)), move_time=0.5, dwell=0.25)
+    p = preset_from_config(cfg)
+    assert (p.name, p.Ts, p.substeps, p.period) == ("mine", 0.002, 2, ref.period)
+    out = tmp_path / "out"
+    assert main(["any-arm", "--config", str(cfg), "--cycles", "4", "--seeds", "0",
+                 "--out", str(out), "--quiet"]) == 0
+    (row,) = json.loads((out / "any_arm.json").read_text())["rows"]
+    direct = evaluate_arm(ArmPreset(name="mine", title="", source="", Ts=0.002,
+                                    period=ref.period, make_plant=arm("pelican").make_plant,
+                                    make_reference=lambda: ref, substeps=2),
+                          cycles=4, seeds=0)
+    assert row["arm"] == "mine" and row["cycle_rms"] == direct["cycle_rms"]
+    assert row["cycle_rms"] != evaluate_arm(
+        ArmPreset(name="mine", title="", source="", Ts=0.002, period=ref.period,
+                  make_plant=arm("pelican").make_plant, make_reference=lambda: ref,
+                  substeps=1), cycles=4, seeds=0)["cycle_rms"]  # substeps reach the run
+
+
+def test_any_arm_config_needs_a_periodic_reference(tmp_path, capsys):
+    from nsmc.cli import main
+
+    cfg = tmp_path / "once.toml"
+    cfg.write_text(CONFIG.replace('kind = "quintic"\nwaypoints = [[0.0, 0.0], [0.5, 0.3]]\n'
+                                  'move_time = 0.5\ndwell = 0.25',
+                                  'kind = "table"\nt = [0.0, 1.0]\nq = [[0.0, 0.0], '
+                                  '[0.1, 0.1]]'))
+    out = tmp_path / "o"
+    assert main(["any-arm", "--config", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "reference" in err[0] and "periodic" in err[0], err
+    assert not out.exists()
+
+
+def test_doc_marker_selects_the_block(tmp_path):
+    from nsmc.experiments.any_arm import write_doc
+
+    doc = tmp_path / "d.md"
+    doc.write_text("<!-- any-arm:begin -->\nA\n<!-- any-arm:end -->\n"
+                   "<!-- mine:begin -->\nB\n<!-- mine:end -->\n")
+    write_doc(doc, "new\n", "mine")
+    assert doc.read_text() == ("<!-- any-arm:begin -->\nA\n<!-- any-arm:end -->\n"
+                               "<!-- mine:begin -->\nnew\n<!-- mine:end -->\n")
+    with pytest.raises(ConfigError, match="--doc"):
+        write_doc(doc, "x", "other")
+
+
+def test_held_out_robots_build_from_configs():
+    """The UR10 and xArm7 plant kinds: the URDFs' joint counts and effort limits."""
+    pytest.importorskip("pinocchio")
+    from pathlib import Path
+
+    from nsmc.experiments.config import load_config
+
+    root = Path(__file__).resolve().parents[1] / "examples"
+    ur10 = load_config(root / "ur10.toml").plant
+    xarm = load_config(root / "xarm7.toml").plant
+    np.testing.assert_array_equal(ur10.tau_max, [330, 330, 150, 54, 54, 54])
+    np.testing.assert_array_equal(xarm.tau_max, [50, 50, 30, 30, 30, 20, 20])

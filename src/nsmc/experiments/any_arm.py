@@ -22,8 +22,11 @@ joint is within 2x of its final cycle). A second table gives, from each arm's mo
 equivalent control's peak over the reference as a fraction of NN1's output scale, and
 the sliding loop's slowest rate h'(0) G_v K / M_jj (1/s) that NN1's learning competes
 with (:func:`arm_characteristics`). ``--set KEY=VALUE`` and ``--nn1-scale F``
-measure a variant beside the rule (a study, not the preset). ``--doc FILE`` rewrites the
-table between the markers ``<!-- any-arm:begin -->`` and ``<!-- any-arm:end -->`` of FILE.
+measure a variant beside the rule (a study, not the preset). ``--config FILE`` adds the
+arm of a config (its plant, periodic reference, sim.Ts and sim.substeps): a user's own
+arm. ``--doc
+FILE`` rewrites the table between the markers ``<!-- any-arm:begin -->`` and
+``<!-- any-arm:end -->`` of FILE (``--marker NAME``: ``<!-- NAME:begin -->``).
 """
 
 from __future__ import annotations
@@ -52,7 +55,6 @@ TARGETS = {"final_vs_twin": 0.2, "worst_vs_final": 3.0, "saturation": 0.01,
            "chattering_vs_twin": 2.0}
 #: cycles whose worst case the targets bound: those after the 3rd
 SKIP = 3
-BEGIN, END = "<!-- any-arm:begin -->", "<!-- any-arm:end -->"
 
 
 def _cycles(r: Any, period: float, fn: Any) -> np.ndarray:
@@ -71,7 +73,8 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
     if nn1_scale is not None:
         overrides = {**overrides, "U_max": nn1_scale * np.asarray(plant.tau_max, float)}
     m = int(plant.n_joints)
-    opts = SimOptions(Ts=preset.Ts)
+    opts = SimOptions(Ts=preset.Ts) if preset.substeps is None else SimOptions(
+        Ts=preset.Ts, substeps=preset.substeps)
     # whole samples covering every cycle (a period off the sample grid, as 2 pi s, would
     # otherwise leave the last cycle a fraction of a sample short, and uncounted)
     duration = (math.ceil(cycles * preset.period / preset.Ts - 1e-6) + 1) * preset.Ts
@@ -208,12 +211,14 @@ def _mrad(v: list[float]) -> str:
     return " / ".join(f"{1e3 * x:.3g}" for x in v)
 
 
-def write_doc(path: Path, text: str) -> None:
-    """Replace the part of ``path`` between the any-arm markers with ``text``."""
+def write_doc(path: Path, text: str, marker: str = "any-arm") -> None:
+    """Replace the part of ``path`` between the markers ``<!-- marker:begin -->`` and
+    ``<!-- marker:end -->`` with ``text``."""
+    begin, end = f"<!-- {marker}:begin -->", f"<!-- {marker}:end -->"
     doc = path.read_text(encoding="utf-8")
-    if BEGIN not in doc or END not in doc:
-        raise ConfigError("--doc", str(path), f"a file with the markers {BEGIN} and {END}")
-    a, b = doc.index(BEGIN) + len(BEGIN), doc.index(END)
+    if begin not in doc or end not in doc:
+        raise ConfigError("--doc", str(path), f"a file with the markers {begin} and {end}")
+    a, b = doc.index(begin) + len(begin), doc.index(end)
     atomic_write_text(path, doc[:a] + "\n" + text + doc[b:])
 
 
@@ -237,9 +242,31 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def preset_from_config(path: str | Path) -> ArmPreset:
+    """An arm from a config file: its plant, its reference (periodic: the cycles are its
+    periods), its sim.Ts and sim.substeps; its controller, run and other sections are
+    not used."""
+    from .config import load_config
+
+    sc = load_config(path)
+    period = getattr(sc.reference, "period", None)
+    if not (isinstance(period, int | float) and math.isfinite(period) and period > 0):
+        raise ConfigError("reference", sc.config.get("reference"),
+                          "a periodic reference (its cycles are what any-arm measures)")
+    return ArmPreset(name=Path(path).stem, title=f"config {path}", source=f"config {path}",
+                     Ts=float(sc.options.Ts), period=float(period),
+                     substeps=int(sc.options.substeps),
+                     make_plant=lambda: load_config(path).plant,
+                     make_reference=lambda: load_config(path).reference)
+
+
 def _main(args: argparse.Namespace) -> int:
-    names = list(arms()) if args.arms is None else [s for s in args.arms.split(",") if s]
+    if args.arms is None:
+        names = [] if args.config else list(arms())
+    else:
+        names = [s for s in args.arms.split(",") if s]
     presets = [arm(n) for n in names]  # ConfigError names an unknown arm
+    presets += [preset_from_config(c) for c in args.config or []]
     if args.seeds < 0:
         raise ConfigError("--seeds", args.seeds, "an integer >= 0")
     if args.cycles < SKIP + 1:
@@ -260,7 +287,8 @@ def _main(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"nsmc any-arm: {p.name} done in {time.perf_counter() - t0:.1f} s",
                   file=sys.stderr)
-    command = "nsmc any-arm" + (f" --arms {args.arms}" if args.arms else "") + (
+    command = "nsmc any-arm" + (f" --arms {args.arms}" if args.arms else "") + "".join(
+        f" --config {c}" for c in args.config or []) + (
         f" --cycles {args.cycles}" if args.cycles != 10 else "") + (
         f" --seeds {args.seeds}" if args.seeds != 10 else "") + (
         f" --nn1-scale {args.nn1_scale:g}" if args.nn1_scale is not None else "") + "".join(
@@ -270,7 +298,7 @@ def _main(args: argparse.Namespace) -> int:
     atomic_write_text(out / "any_arm.json", json.dumps({"rows": rows}, indent=1))
     atomic_write_text(out / "any_arm.md", text)
     if args.doc:
-        write_doc(Path(args.doc), text)
+        write_doc(Path(args.doc), text, args.marker)
     print(text)
     print(f"nsmc any-arm: wrote {out / 'any_arm.md'}", file=sys.stderr)
     return 0
@@ -287,7 +315,13 @@ def register(sub: Any) -> None:
                    "(default %(default)s)")
     p.add_argument("--out", default="results/any_arm", help="output folder "
                    "(default %(default)s)")
+    p.add_argument("--config", metavar="FILE", action="append", default=None,
+                   help="also (without --arms: only) the arm of this config: its plant, "
+                        "periodic reference, sim.Ts and sim.substeps (repeatable)")
     p.add_argument("--doc", default=None, help="also rewrite the table in this markdown file")
+    p.add_argument("--marker", metavar="NAME", default="any-arm",
+                   help="--doc's markers <!-- NAME:begin --> .. <!-- NAME:end --> "
+                        "(default %(default)s)")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=None,
                    help="an NSMC hyperparameter for the controller and its twin, e.g. "
                         "nn1_step=\"normalised\" (repeatable; a study beside the rule)")

@@ -221,10 +221,11 @@ def _ready_robot(name: str) -> PlantBuilder:
 
         _no_extra(cfg, "plant", [])
         return getattr(robots, f"{name}_plant")()
+    build.__doc__ = f"The ready robot nsmc.plants.robots.{name}_plant() (no keys)"
     return build
 
 
-for _name in ("ur5", "panda", "panda_mujoco"):
+for _name in ("ur5", "panda", "panda_mujoco", "ur10", "xarm7"):
     register_plant_kind(_name)(_ready_robot(_name))
 
 

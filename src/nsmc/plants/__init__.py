@@ -35,6 +35,8 @@ _LAZY = {
     "MujocoPlant": ".mujoco_plant",
     "ur5_plant": ".robots",
     "panda_plant": ".robots",
+    "ur10_plant": ".robots",
+    "xarm7_plant": ".robots",
     "ur5_mujoco_plant": ".robots",
     "panda_mujoco_plant": ".robots",
     "two_link_pinocchio_plant": ".robots",

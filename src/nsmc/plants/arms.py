@@ -56,6 +56,9 @@ class ArmPreset:
         ``() -> Reference``: the scenario reference, t -> (q_d, q_d', q_d'').
     notes : str
         Anything a user should know (conventions, choices).
+    substeps : int or None
+        Plant integration steps per sample (None: SimOptions' default, as the standard
+        arms).
     """
 
     name: str
@@ -66,6 +69,7 @@ class ArmPreset:
     make_plant: Callable[[], Plant]
     make_reference: Callable[[], Reference]
     notes: str = ""
+    substeps: int | None = None
 
 
 _ARMS: dict[str, ArmPreset] = {}

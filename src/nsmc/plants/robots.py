@@ -1,8 +1,9 @@
-"""Ready-made robots: the paper's arm for Pinocchio and MuJoCo, a UR5 and a Franka Panda.
+"""Ready-made robots: the paper's arm for Pinocchio and MuJoCo, a UR5, a Franka Panda, and a
+UR10 and a UFactory xArm7 (arms the recommended rule was not designed on).
 
 Everything here works offline. The UR5 and Panda URDFs are read from the files of the
-installed ``example-robot-data`` package (a dependency of ``nsmc[pinocchio]``); no
-loader that downloads anything is used.
+installed ``example-robot-data`` package (a dependency of ``nsmc[pinocchio]``), as are
+the UR10's and xArm7's; no loader that downloads anything is used.
 
 Friction and torque limits of the ready arms (all from the URDFs, which carry them):
 
@@ -11,6 +12,8 @@ arm       torque limit (N m)          viscous (N m s/rad)  Coulomb (N m)
 ========  ==========================  ===================  ===========================
 UR5       150, 150, 150, 28, 28, 28   0 (URDF: 0)          0 (URDF: 0)
 Panda     87, 87, 87, 87, 12, 12, 12  0.003 (URDF)         0 (URDF: 0)
+UR10      330, 330, 150, 54, 54, 54   0 (URDF: 0)          0 (URDF: 0)
+xArm7     50, 50, 30, 30, 30, 20, 20  10, 10, 5, 5, 5, 2, 2  0 (URDF: 0)
 ========  ==========================  ===================  ===========================
 
 Both URDFs describe friction-free (UR5) or nearly friction-free (Panda) joints; pass
@@ -44,6 +47,8 @@ PANDA_FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 
 _UR5_URDF = "ur_description/urdf/ur5_robot.urdf"
 _PANDA_URDF = "panda_description/urdf/panda.urdf"
+_UR10_URDF = "ur_description/urdf/ur10_robot.urdf"
+_XARM7_URDF = "xarm_description/urdf/xarm7.urdf"
 
 
 # --- the paper's arm for Pinocchio and MuJoCo ----------------------------------------
@@ -172,6 +177,22 @@ def panda_plant(**kwargs: Any) -> PinocchioPlant:
 
     kwargs.setdefault("joint_names", PANDA_ARM_JOINTS)
     return PinocchioPlant.from_urdf(panda_urdf(), _package_dirs(), **kwargs)
+
+
+def ur10_plant(**kwargs: Any) -> PinocchioPlant:
+    """Universal Robots UR10, 6 revolute joints, gravity on, through Pinocchio (limits and
+    friction from example-robot-data's ``ur10_robot.urdf``)."""
+    from .pinocchio_plant import PinocchioPlant
+
+    return PinocchioPlant.from_urdf(_urdf(_UR10_URDF), _package_dirs(), **kwargs)
+
+
+def xarm7_plant(**kwargs: Any) -> PinocchioPlant:
+    """UFactory xArm7, 7 revolute joints, gravity on, through Pinocchio (limits and the
+    joints' viscous damping from example-robot-data's ``xarm7.urdf``)."""
+    from .pinocchio_plant import PinocchioPlant
+
+    return PinocchioPlant.from_urdf(_urdf(_XARM7_URDF), _package_dirs(), **kwargs)
 
 
 def ur5_mujoco_plant(**kwargs: Any) -> MujocoPlant:
