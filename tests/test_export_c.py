@@ -155,6 +155,9 @@ NSMC_OPTIONS = {
     "dead_zone": dict(nn1_dead_zone=0.01),
     "weight_max": dict(nn1_weight_max=0.012),  # binds: free weights pass 0.019 within 1 s
     "frozen_nn1": dict(learn_nn1=False),
+    # a low level makes the guard fire on the paper arm (checked in test_guard_fires)
+    "gain_backoff": dict(gain_backoff=0.9, gain_backoff_floor=0.05,
+                         gain_backoff_level=0.005),
 }
 
 
@@ -198,6 +201,21 @@ def test_nominal_model_terms_parity(arm_name, tmp_path):
 def test_nsmc_options_parity(options, tmp_path):
     """Every NSMC option the port implements, 2 s of the paper scenario."""
     _check(f"nsmc {options}", paper_closed_loop(NSMC.recommended(**options), tmp_path, 2.0))
+
+
+def test_guard_fires_in_its_parity_case():
+    """The gain_backoff parity case exercises the guard: its K ends below the same run's
+    without it (Python engine, 2 s of the paper scenario)."""
+    from nsmc.sim import SimOptions, simulate
+
+    opts = NSMC_OPTIONS["gain_backoff"]
+    K = []
+    for kw in (opts, {**opts, "gain_backoff": 0.0}):
+        c = NSMC.recommended(**kw)
+        simulate(TwoLinkArm.paper(), c, paper_reference(), 2.0,
+                 options=SimOptions(Ts=0.002, substeps=4), initial_error=(0.1, 0.1))
+        K.append(np.diag(c.state_layout().views(c.state_)["K"]))
+    assert np.all(K[0] < 0.95 * K[1]), K  # 0.81: two crossings a joint (0.9^2)
 
 
 @needs_cc

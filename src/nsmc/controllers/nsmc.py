@@ -58,6 +58,19 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
     ``"desired_and_state"`` (faithful: Z = [X_d; X] (22)) or ``"desired"`` (the X
     inputs held at zero, as in Kawato's feedback-error learning: NN1 is then a learned
     feedforward U_eq_hat(X_d) and cannot learn a state feedback of its own).
+
+A sample-rate guard, beside the printed method (off in ``paper()``, on in ``recommended()``;
+docs/any_manipulator.md, "Arms the rule was not designed on"):
+
+``gain_backoff``, ``gain_backoff_floor``, ``gain_backoff_level``
+    0 off. Otherwise a factor in (0, 1): whenever S_j jumps from beyond
+    +-gain_backoff_level to beyond the opposite level in one sample (the signature of a
+    sampled loop gain h'(0) G_v K_jj Ts / M_jj above 2, which K sized from tau_max
+    reaches on a light distal joint), K_jj and NN1's output weights of joint j are
+    multiplied by it, K_jj no lower than gain_backoff_floor x K_max,jj. The level (2:
+    h(S) at 0.76 of its range) stands above the boundary layer so that sensor noise
+    does not trip it. It acts with NN2 off too (the fixed-gain twin keeps it), before
+    this sample's U_c.
 """
 
 from __future__ import annotations
@@ -121,6 +134,10 @@ NP_NN1_EMOD = 22  # 1: e-modification (leak x |U_c / U_max|); 0: sigma-modificat
 NP_NN1_DEAD_ZONE = 23  # no learning from output j while |U_c,j| < this x U_max,j
 NP_NN1_WEIGHT_MAX = 24  # weights projected onto [-w, w]; 0 off
 NP_NN1_DESIRED_ONLY = 25  # 1: NN1 sees X_d only (the X inputs held at 0)
+# the sample-rate guard (module docstring, "gain_backoff"); 0 off
+NP_GUARD = 26  # factor on K_jj and NN1's output weights of joint j at each layer crossing
+NP_GUARD_FLOOR = 27  # K_jj >= this x K_max,jj under the guard
+NP_GUARD_LEVEL = 28  # |S_j| a jump must exceed on both sides
 NP_HEADER = 32
 
 
@@ -220,6 +237,20 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
         for i in range(n):
             S += s[o_g + j * n + i] * s[o_e + i]
         diag[d_S + j] = S
+    # ---- sample-rate guard: S_j crossed the whole boundary layer in one sample, the
+    # signature of a sampled loop gain above 2; joint j's K and NN1 output weights shrink
+    if p[NP_GUARD] != 0.0:
+        for i in range(m):
+            Sp = s[o_sprev + i]
+            Si = diag[d_S + i]
+            L = p[NP_GUARD_LEVEL]
+            if Si * Sp < 0.0 and abs(Sp) >= L and abs(Si) >= L:
+                idx = i * m + i
+                v = p[NP_GUARD] * s[o_k + idx]
+                lo = p[NP_GUARD_FLOOR] * p[o_kmax + idx]
+                s[o_k + idx] = lo if v < lo else v
+                for ih in range(nh):
+                    s[o_wy + i * nh + ih] *= p[NP_GUARD]
     # ---- NN2: integral of h(S_i) (discretisation, leak and reset are named options);
     # h(S_i) is computed once here and kept in the h_prev slot for U_c and adaptation
     for i in range(m):
@@ -437,6 +468,8 @@ class NSMC(Controller):
         NN1 weights start uniform in [-weight_init, weight_init] from the seed.
     nn1_step, nn1_leak, nn1_leak_rule, nn1_dead_zone, nn1_weight_max, nn1_inputs : see
         module docstring (NN1 stabilisers; off by default).
+    gain_backoff, gain_backoff_floor : see module docstring (the sample-rate guard; off
+        by default).
     """
 
     name = "nsmc"
@@ -471,6 +504,9 @@ class NSMC(Controller):
     nn1_dead_zone: float
     nn1_weight_max: float
     nn1_inputs: str
+    gain_backoff: float
+    gain_backoff_floor: float
+    gain_backoff_level: float
 
     def __init__(
         self, *, n_joints: int = 2, Ts: float = PAPER_TS, mu: float = PAPER_MU,
@@ -486,6 +522,8 @@ class NSMC(Controller):
         weight_init: float = 0.01, nn1_step: str = "plain", nn1_leak: float = 0.0,
         nn1_leak_rule: str = "sigma", nn1_dead_zone: float = 0.0,
         nn1_weight_max: float = math.inf, nn1_inputs: str = "desired_and_state",
+        gain_backoff: float = 0.0, gain_backoff_floor: float = 1e-3,
+        gain_backoff_level: float = 2.0,
     ) -> None:
         self._store(
             n_joints=n_joints, Ts=Ts, mu=mu, gammas=gammas, G_init=G_init, G_min=G_min,
@@ -498,7 +536,8 @@ class NSMC(Controller):
             learn_nn1=learn_nn1, adapt_nn2=adapt_nn2, weight_init=weight_init,
             nn1_step=nn1_step, nn1_leak=nn1_leak, nn1_leak_rule=nn1_leak_rule,
             nn1_dead_zone=nn1_dead_zone, nn1_weight_max=nn1_weight_max,
-            nn1_inputs=nn1_inputs,
+            nn1_inputs=nn1_inputs, gain_backoff=gain_backoff,
+            gain_backoff_floor=gain_backoff_floor, gain_backoff_level=gain_backoff_level,
         )
 
     # --- presets ---------------------------------------------------------------------
@@ -628,6 +667,19 @@ class NSMC(Controller):
             v["nn1_dead_zone"] = math.nan
         if isinstance(x, bool) or not 0.0 <= v["nn1_dead_zone"] < 1.0:
             raise ConfigError("nsmc.nn1_dead_zone", x, "a number in [0, 1) (fraction of U_max)")
+        for key, ok, what in (
+                ("gain_backoff", lambda x: x == 0.0 or 0.0 < x < 1.0,
+                 "0 (off) or a factor in (0, 1)"),
+                ("gain_backoff_floor", lambda x: 0.0 < x <= 1.0,
+                 "a fraction of K_max in (0, 1]"),
+                ("gain_backoff_level", lambda x: 0.0 < x < math.inf, "a level > 0 of S")):
+            x = getattr(self, key)
+            try:
+                v[key] = float(x)
+            except (TypeError, ValueError):
+                v[key] = math.nan
+            if isinstance(x, bool) or not ok(v[key]):
+                raise ConfigError(f"nsmc.{key}", x, what)
         x = self.nn1_weight_max
         try:
             v["nn1_weight_max"] = float(x)
@@ -668,6 +720,9 @@ class NSMC(Controller):
         w = v["nn1_weight_max"]
         p[NP_NN1_WEIGHT_MAX] = w if math.isfinite(w) else 0.0
         p[NP_NN1_DESIRED_ONLY] = float(self.nn1_inputs == "desired")
+        p[NP_GUARD] = v["gain_backoff"]
+        p[NP_GUARD_FLOOR] = v["gain_backoff_floor"] if v["gain_backoff"] else 0.0
+        p[NP_GUARD_LEVEL] = v["gain_backoff_level"] if v["gain_backoff"] else 0.0
         p[o_umax:o_umax + m] = v["U_max"]
         p[o_zmax:o_zmax + 2 * n] = v["input_max"]
         p[o_gmin:o_gmin + m * n] = v["G_min"].ravel()
@@ -721,6 +776,12 @@ RECOMMENDED_READINGS: dict[str, Any] = {
     # mu = 0.04 leaves the paper arm's base-joint U_eq_hat at ~0.4 relative error after
     # 100 s; 0.2 reaches ~0.17.
     "mu": 0.2,
+    # The sample-rate guard: K sized from tau_max alone overdrives a light distal joint
+    # at the sample time (the UR10's wrist 3: a sampled loop gain ~80 at 2 ms, the wrist
+    # spins). It never fires on the six standard arms (their any-arm figures are
+    # unchanged), saves the UR10's wrist, and in nsmc suite changes only the 5 ms cells
+    # (docs/any_manipulator.md, docs/suite.md).
+    "gain_backoff": 0.5,
 }
 #: K_init = K_FRACTION x tau_max (the paper's base joint: 400 / 500 N m)
 K_FRACTION = 0.8

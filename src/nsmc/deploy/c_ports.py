@@ -88,7 +88,8 @@ NSMC_SLOTS = ("NP_M", "NP_MU", "NP_G1", "NP_G2", "NP_G3", "NP_G4", "NP_SB", "NP_
               "NP_HIDDEN_FACTOR", "NP_BIAS", "NP_INT_MODE", "NP_INT_LEAK", "NP_INT_RESET",
               "NP_STOP_ERR", "NP_TS", "NP_LEARN_NN1", "NP_USE_NN1", "NP_ADAPT_NN2",
               "NP_BL_RULE", "NP_NN1_OUT_FACTOR", "NP_NN1_NORMALISED", "NP_NN1_LEAK",
-              "NP_NN1_EMOD", "NP_NN1_DEAD_ZONE", "NP_NN1_WEIGHT_MAX")
+              "NP_NN1_EMOD", "NP_NN1_DEAD_ZONE", "NP_NN1_WEIGHT_MAX", "NP_GUARD",
+              "NP_GUARD_FLOOR", "NP_GUARD_LEVEL")
 NSMC_P_OFFSETS = ("UMAX", "ZMAX", "GMIN", "GMAX", "KMIN", "KMAX", "GMASK", "KMASK", "END")
 NSMC_S_OFFSETS = ("WZ", "WY", "G", "K", "INT", "HPREV", "SPREV", "COUNT", "Z", "Y", "DY",
                   "E", "END")
