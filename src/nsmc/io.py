@@ -104,6 +104,16 @@ def write_json(path: str | os.PathLike, doc: Any, indent: int | None = 2) -> Pat
                                               allow_nan=False) + "\n")
 
 
+def finished_json(path: str | os.PathLike, key: str) -> bool:
+    """Whether ``path`` is a finished point file of a resumable study: readable JSON, an
+    object holding ``key`` (a file a killed run left unwritten or half-written is not)."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and key in doc
+
+
 @contextmanager
 def read_npz(path: str | os.PathLike, what: str) -> Iterator[Any]:
     """Open an ``.npz`` written by nsmc (``what`` names the writer, e.g.

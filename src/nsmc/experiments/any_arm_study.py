@@ -32,7 +32,7 @@ from ..cli_format import HelpFormatter
 from ..controllers import NSMC
 from ..controllers.nsmc import recommended_sizing
 from ..errors import ConfigError
-from ..io import atomic_write_text, remove_stale_temporaries, write_json
+from ..io import atomic_write_text, finished_json, remove_stale_temporaries, write_json
 from ..plants.arms import arm, arms
 from .any_arm import SKIP, TARGETS, evaluate_arm
 from .sweep import (
@@ -127,7 +127,7 @@ def run_study(out_dir: str | Path, *, arm_names: list[str] | None = None, cycles
             remove_stale_temporaries(out / "points")  # what a killed study was writing
             jobs = [(pt, n, out / "points" / f"{point_id(pt, n, cycles)}.json")
                     for pt in pts for n in names]
-            todo = [j for j in jobs if not _complete(j[2])]
+            todo = [j for j in jobs if not finished_json(j[2], "meets")]
             tasks = [dask.delayed(run_task)(pt, n, cycles, str(f),
                                             dask_key_name=f"arm-point-{f.stem}")
                      for pt, n, f in todo]
@@ -147,14 +147,6 @@ def run_study(out_dir: str | Path, *, arm_names: list[str] | None = None, cycles
     finally:
         if client is not None:
             client.close()
-
-
-def _complete(path: Path) -> bool:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        return False
-    return isinstance(doc, dict) and "meets" in doc
 
 
 def _cell(run: dict[str, Any]) -> str:

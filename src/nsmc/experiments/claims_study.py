@@ -28,7 +28,7 @@ from typing import Any
 from ..cli_format import HelpFormatter
 from ..controllers import NSMC, Controller
 from ..errors import ConfigError
-from ..io import atomic_write_text, remove_stale_temporaries, write_json
+from ..io import atomic_write_text, finished_json, remove_stale_temporaries, write_json
 from .paper import PaperScenario, controller_metrics, evaluate_claims
 from .sweep import (
     add_scheduler_arguments,
@@ -129,7 +129,7 @@ def run_study(out_dir: str | Path, *, duration: float = 40.0, scheduler: str = "
             for p in pts:
                 p["id"] = point_id(p["point"])
                 p["file"] = out / "points" / f"{p['id']}.json"
-                if not _complete(p["file"]):
+                if not finished_json(p["file"], "holds"):
                     todo.append(p)
             tasks = [dask.delayed(run_point)(p["point"], p["overrides"], duration,
                                              str(p["file"]), dask_key_name=f"reading-{p['id']}")
@@ -144,14 +144,6 @@ def run_study(out_dir: str | Path, *, duration: float = 40.0, scheduler: str = "
     finally:
         if client is not None:
             client.close()
-
-
-def _complete(path: Path) -> bool:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        return False
-    return isinstance(doc, dict) and "holds" in doc
 
 
 def _mark(v: Any) -> str:
