@@ -350,7 +350,10 @@ def test_mujoco_divergence_is_not_reset_silently(tmp_path, monkeypatch):
     # as a Python warning and no MUJOCO_LOG.TXT is written into the working directory
     with pytest.warns(RuntimeWarning, match="MuJoCo"):
         q, dq = plant.advance(np.zeros(2), np.zeros(2), np.array([1e150, 0.0]), 1e-3)
-    assert not np.all(np.isfinite(np.r_[q, dq]))
+    # not reset to qpos0 = 0: non-finite (MuJoCo 4.0) or far beyond any physical state
+    # (4.1 returns ~1e288 for this step)
+    x = np.r_[q, dq]
+    assert not np.all(np.isfinite(x)) or np.max(np.abs(x)) > 1e100, x
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
     r = simulate(plant, NSMC.paper(), paper_reference(), 0.2, initial_error=[0.1, 0.1],
                  options=SimOptions(saturate=False, disturbance=lambda t: np.array(
