@@ -32,16 +32,10 @@ from ..cli_format import HelpFormatter
 from ..controllers import NSMC
 from ..controllers.nsmc import recommended_sizing
 from ..errors import ConfigError
-from ..io import atomic_write_text, finished_json, remove_stale_temporaries, write_json
+from ..io import atomic_write_text, finished_json, write_json
 from ..plants.arms import arm, arms
 from .any_arm import SKIP, TARGETS, evaluate_arm
-from .sweep import (
-    add_scheduler_arguments,
-    check_scheduler,
-    compute_tasks,
-    folder_lock,
-    scheduler_client,
-)
+from .sweep import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
 
 #: the rule's choices crossed (the rule itself: 0.5, 0.2, plain, printed, True, 1.0)
 GRID: dict[str, tuple[Any, ...]] = {
@@ -120,33 +114,26 @@ def run_study(out_dir: str | Path, *, arm_names: list[str] | None = None, cycles
             if scale is not None:
                 over["U_max"] = scale * np.asarray(plant.tau_max, float)
             NSMC.recommended(plant, p.make_reference(), Ts=p.Ts, **over).reset(0)
-    client = scheduler_client(scheduler, workers)
-    try:
-        (out / "points").mkdir(parents=True, exist_ok=True)
-        with folder_lock(out, "any-arm-study"):
-            remove_stale_temporaries(out / "points")  # what a killed study was writing
-            jobs = [(pt, n, out / "points" / f"{point_id(pt, n, cycles)}.json")
-                    for pt in pts for n in names]
-            todo = [j for j in jobs if not finished_json(j[2], "meets")]
-            tasks = [dask.delayed(run_task)(pt, n, cycles, str(f),
-                                            dask_key_name=f"arm-point-{f.stem}")
-                     for pt, n, f in todo]
-            compute_tasks(tasks, scheduler, client, workers, progress, "run")
-            rows = []
-            for pt in pts:
-                runs = {n: json.loads((out / "points" / f"{point_id(pt, n, cycles)}.json")
-                                      .read_text()) for n in names}
-                rows.append({"point": pt, "runs": runs,
-                             "met": sum(sum(r["meets"].values()) for r in runs.values())})
-            result = {"cycles": cycles, "arms": names,
-                      "grid": {k: list(v) for k, v in grid.items()},
-                      "n_points": len(pts), "n_run_now": len(todo), "points": rows}
-            write_json(out / "any_arm_study.json", result, indent=1)
-            atomic_write_text(out / "any_arm_study.md", to_markdown(result))
-            return result
-    finally:
-        if client is not None:
-            client.close()
+    with study_points(out, "any-arm-study", scheduler, workers) as client:
+        jobs = [(pt, n, out / "points" / f"{point_id(pt, n, cycles)}.json")
+                for pt in pts for n in names]
+        todo = [j for j in jobs if not finished_json(j[2], "meets")]
+        tasks = [dask.delayed(run_task)(pt, n, cycles, str(f),
+                                        dask_key_name=f"arm-point-{f.stem}")
+                 for pt, n, f in todo]
+        compute_tasks(tasks, scheduler, client, workers, progress, "run")
+        rows = []
+        for pt in pts:
+            runs = {n: json.loads((out / "points" / f"{point_id(pt, n, cycles)}.json")
+                                  .read_text()) for n in names}
+            rows.append({"point": pt, "runs": runs,
+                         "met": sum(sum(r["meets"].values()) for r in runs.values())})
+        result = {"cycles": cycles, "arms": names,
+                  "grid": {k: list(v) for k, v in grid.items()},
+                  "n_points": len(pts), "n_run_now": len(todo), "points": rows}
+        write_json(out / "any_arm_study.json", result, indent=1)
+        atomic_write_text(out / "any_arm_study.md", to_markdown(result))
+        return result
 
 
 def _cell(run: dict[str, Any]) -> str:

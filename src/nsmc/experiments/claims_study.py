@@ -28,15 +28,9 @@ from typing import Any
 from ..cli_format import HelpFormatter
 from ..controllers import NSMC, Controller
 from ..errors import ConfigError
-from ..io import atomic_write_text, finished_json, remove_stale_temporaries, write_json
+from ..io import atomic_write_text, finished_json, write_json
 from .paper import PaperScenario, controller_metrics, evaluate_claims
-from .sweep import (
-    add_scheduler_arguments,
-    check_scheduler,
-    compute_tasks,
-    folder_lock,
-    scheduler_client,
-)
+from .sweep import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
 
 #: the readings and stabilisers crossed, each a hyperparameter of NSMC and its values
 GRID: dict[str, tuple[Any, ...]] = {
@@ -120,30 +114,23 @@ def run_study(out_dir: str | Path, *, duration: float = 40.0, scheduler: str = "
     for p in pts:  # refuse a bad grid before running anything
         ReadingScenario(duration=duration,
                         overrides=tuple(sorted(p["overrides"].items()))).controller(NAME).reset(0)
-    client = scheduler_client(scheduler, workers)
-    try:
-        (out / "points").mkdir(parents=True, exist_ok=True)
-        with folder_lock(out, "claims-study"):
-            remove_stale_temporaries(out / "points")  # what a killed study was writing
-            todo = []
-            for p in pts:
-                p["id"] = point_id(p["point"])
-                p["file"] = out / "points" / f"{p['id']}.json"
-                if not finished_json(p["file"], "holds"):
-                    todo.append(p)
-            tasks = [dask.delayed(run_point)(p["point"], p["overrides"], duration,
-                                             str(p["file"]), dask_key_name=f"reading-{p['id']}")
-                     for p in todo]
-            compute_tasks(tasks, scheduler, client, workers, progress, "reading")
-            rows = [json.loads(p["file"].read_text()) for p in pts]
-            result = {"duration": duration, "grid": {k: list(v) for k, v in grid.items()},
-                      "n_points": len(pts), "n_run_now": len(todo), "points": rows}
-            write_json(out / "claims_study.json", result, indent=1)
-            atomic_write_text(out / "claims_study.md", to_markdown(result))
-            return result
-    finally:
-        if client is not None:
-            client.close()
+    with study_points(out, "claims-study", scheduler, workers) as client:
+        todo = []
+        for p in pts:
+            p["id"] = point_id(p["point"])
+            p["file"] = out / "points" / f"{p['id']}.json"
+            if not finished_json(p["file"], "holds"):
+                todo.append(p)
+        tasks = [dask.delayed(run_point)(p["point"], p["overrides"], duration,
+                                         str(p["file"]), dask_key_name=f"reading-{p['id']}")
+                 for p in todo]
+        compute_tasks(tasks, scheduler, client, workers, progress, "reading")
+        rows = [json.loads(p["file"].read_text()) for p in pts]
+        result = {"duration": duration, "grid": {k: list(v) for k, v in grid.items()},
+                  "n_points": len(pts), "n_run_now": len(todo), "points": rows}
+        write_json(out / "claims_study.json", result, indent=1)
+        atomic_write_text(out / "claims_study.md", to_markdown(result))
+        return result
 
 
 def _mark(v: Any) -> str:

@@ -205,6 +205,25 @@ def folder_lock(out: Path, what: str = "sweep") -> Iterator[None]:
         os.close(fd)
 
 
+@contextlib.contextmanager
+def study_points(out: Path, what: str, scheduler: str, workers: int | None
+                 ) -> Iterator[Any]:
+    """The ``points`` folder of a resumable study in ``out``, locked for ``what`` and
+    cleared of what a killed study was writing; yields the distributed client (None for
+    a local scheduler), closed at the end."""
+    from ..io import remove_stale_temporaries
+
+    client = scheduler_client(scheduler, workers)
+    try:
+        (out / "points").mkdir(parents=True, exist_ok=True)
+        with folder_lock(out, what):
+            remove_stale_temporaries(out / "points")
+            yield client
+    finally:
+        if client is not None:
+            client.close()
+
+
 def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = ".",
               scheduler: str = "processes", workers: int | None = None,
               progress: bool = True) -> dict[str, Any]:
