@@ -40,8 +40,12 @@ def test_study_runs_each_pair_resumes_and_ranks(tmp_path):
     assert rule["runs"]["pelican"]["worst"] != run["worst"]
     md = (out / "any_arm_study.md").read_text()
     assert "4 variants of the recommended rule on 1 arms" in md
-    ranked = [r["met"] for r in json.loads((out / "any_arm_study.json").read_text())["points"]]
-    assert len(ranked) == 4
+    # the markdown ranks the variants by targets met, highest first (the "met" column)
+    met_col = [int(line.split("|")[3]) for line in md.splitlines()
+               if line.startswith("| 0.5 |") or line.startswith("| 1.0 |")]
+    assert sorted(met_col, reverse=True) == met_col
+    assert sorted(met_col) == sorted(r["met"] for r in json.loads(
+        (out / "any_arm_study.json").read_text())["points"])
     # resume: nothing to run; a damaged point file is run again
     files = sorted((out / "points").glob("*.json"))
     assert len(files) == 4

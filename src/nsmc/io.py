@@ -104,6 +104,17 @@ def write_json(path: str | os.PathLike, doc: Any, indent: int | None = 2) -> Pat
                                               allow_nan=False) + "\n")
 
 
+def output_folder(path: str | os.PathLike) -> Path:
+    """``path`` as an output folder: refused (ConfigError naming ``--out``) when a file
+    of that name is in the way; not created here."""
+    from .errors import ConfigError
+
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    return out
+
+
 def finished_json(path: str | os.PathLike, key: str) -> bool:
     """Whether ``path`` is a finished point file of a resumable study: readable JSON, an
     object holding ``key`` (a file a killed run left unwritten or half-written is not)."""

@@ -18,10 +18,10 @@ figures behind each target (worst joint shown):
 
 with the transient beside them (the first cycle's RMS error and the cycles until every
 joint is within 2x of its final cycle). A second table gives, from each arm's model
-(which the controller never sees), the two quantities the outcome depends on: the
-equivalent control's peak over the reference as a fraction of NN1's output scale, and
-the sliding loop's slowest rate h'(0) G_v K / M_jj (1/s) that NN1's learning competes
-with (:func:`arm_characteristics`). ``--set KEY=VALUE`` and ``--nn1-scale F``
+(which the controller never sees) what the outcome depends on: the equivalent
+control's peak over the reference as a fraction of NN1's output scale, the sliding
+loop's slowest rate h'(0) G_v K / M_jj (1/s; times Ts, the loop gain per sample) and
+the reference's rate (:func:`arm_characteristics`). ``--set KEY=VALUE`` and ``--nn1-scale F``
 measure a variant beside the rule (a study, not the preset). ``--config FILE`` adds the
 arm of a config (its plant, periodic reference, sim.Ts and sim.substeps): a user's own
 arm. ``--doc
@@ -61,6 +61,14 @@ def _cycles(r: Any, period: float, fn: Any) -> np.ndarray:
     return np.array([fn(r, w) for w in mt.cycle_windows(r, period)])
 
 
+def variant(plant: Any, nn1_scale: float | None, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The NSMC overrides of a variant: ``overrides``, and NN1's U_max as ``nn1_scale``
+    x the plant's torque limits when given."""
+    if nn1_scale is None:
+        return dict(overrides)
+    return {**overrides, "U_max": nn1_scale * np.asarray(plant.tau_max, float)}
+
+
 def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 0.1,
                  seeds: int = 10, max_error: float = 0.2, nn1_scale: float | None = None,
                  **overrides: Any) -> dict[str, Any]:
@@ -70,8 +78,7 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
     options do nothing in the twin); ``nn1_scale`` sets NN1's U_max to that fraction of
     the arm's torque limits instead of the rule's 0.5."""
     plant, ref = preset.make_plant(), preset.make_reference()
-    if nn1_scale is not None:
-        overrides = {**overrides, "U_max": nn1_scale * np.asarray(plant.tau_max, float)}
+    overrides = variant(plant, nn1_scale, overrides)
     m = int(plant.n_joints)
     opts = SimOptions(Ts=preset.Ts) if preset.substeps is None else SimOptions(
         Ts=preset.Ts, substeps=preset.substeps)
@@ -256,8 +263,8 @@ def preset_from_config(path: str | Path) -> ArmPreset:
     return ArmPreset(name=Path(path).stem, title=f"config {path}", source=f"config {path}",
                      Ts=float(sc.options.Ts), period=float(period),
                      substeps=int(sc.options.substeps),
-                     make_plant=lambda: load_config(path).plant,
-                     make_reference=lambda: load_config(path).reference)
+                     make_plant=lambda: load_config(path).plant,  # a new plant each call
+                     make_reference=lambda: sc.reference)  # references are immutable
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -277,7 +284,8 @@ def _main(args: argparse.Namespace) -> int:
         raise ConfigError("--nn1-scale", args.nn1_scale, "a fraction of tau_max > 0")
     for p in presets:  # a bad setting is refused before anything runs
         plant = p.make_plant()
-        NSMC.recommended(plant, p.make_reference(), Ts=p.Ts, **overrides).reset(0)
+        NSMC.recommended(plant, p.make_reference(), Ts=p.Ts,
+                         **variant(plant, args.nn1_scale, overrides)).reset(0)
     out = Path(args.out)
     rows = []
     for p in presets:

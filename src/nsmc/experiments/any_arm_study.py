@@ -32,9 +32,9 @@ from ..cli_format import HelpFormatter
 from ..controllers import NSMC
 from ..controllers.nsmc import recommended_sizing
 from ..errors import ConfigError
-from ..io import atomic_write_text, finished_json, write_json
+from ..io import atomic_write_text, finished_json, output_folder, write_json
 from ..plants.arms import arm, arms
-from .any_arm import SKIP, TARGETS, evaluate_arm
+from .any_arm import SKIP, TARGETS, evaluate_arm, variant
 from .sweep import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
 
 #: the rule's choices crossed (the rule itself: 0.5, 0.2, plain, printed, True, 1.0)
@@ -63,15 +63,14 @@ def point_id(point: dict[str, Any], arm_name: str, cycles: int) -> str:
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
-def _overrides(point: dict[str, Any], arm_name: str) -> tuple[float | None, dict[str, Any]]:
-    """(NN1 scale, NSMC overrides) of a point on an arm."""
+def _overrides(point: dict[str, Any], plant: Any, reference: Any
+               ) -> tuple[float | None, dict[str, Any]]:
+    """(NN1 scale, NSMC overrides) of a point on an arm's plant and reference."""
     over = {k: v for k, v in point.items() if k not in RULE_KEYS}
     x = point.get("state_input_scale", 1.0)
     if x != 1.0:
-        p = arm(arm_name)
-        plant = p.make_plant()
         m = int(plant.n_joints)
-        im = np.array(recommended_sizing(plant, p.make_reference())["input_max"], float)
+        im = np.array(recommended_sizing(plant, reference)["input_max"], float)
         im[2 * m:] *= x  # [q_d, q_d', q, q'] maxima: the measured-state half
         over["input_max"] = im
     return point.get("nn1_scale"), over
@@ -80,8 +79,9 @@ def _overrides(point: dict[str, Any], arm_name: str) -> tuple[float | None, dict
 def run_task(point: dict[str, Any], arm_name: str, cycles: int, out_file: str
              ) -> dict[str, Any]:
     """One point on one arm: the any-arm figures, written to ``out_file``."""
-    scale, over = _overrides(point, arm_name)
-    d = evaluate_arm(arm(arm_name), cycles=cycles, seeds=0, nn1_scale=scale, **over)
+    p = arm(arm_name)
+    scale, over = _overrides(point, p.make_plant(), p.make_reference())
+    d = evaluate_arm(p, cycles=cycles, seeds=0, nn1_scale=scale, **over)
     doc = {"point": point, "arm": arm_name, "cycles": cycles, "success": d["success"],
            "meets": {k: d["meets"][k] for k in TARGET_KEYS},
            "worst": ({k: float(np.max(d[k])) for k in TARGET_KEYS} if d["success"] else {})}
@@ -102,18 +102,14 @@ def run_study(out_dir: str | Path, *, arm_names: list[str] | None = None, cycles
     if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < SKIP + 1:
         raise ConfigError("--cycles", cycles, f"an integer >= {SKIP + 1}")
     check_scheduler(scheduler)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    out = output_folder(out_dir)
     pts = points(grid)
     for n in names:  # refuse a bad grid before running anything
         p = arm(n)
-        plant = p.make_plant()
+        plant, ref = p.make_plant(), p.make_reference()
         for pt in pts:
-            scale, over = _overrides(pt, n)
-            if scale is not None:
-                over["U_max"] = scale * np.asarray(plant.tau_max, float)
-            NSMC.recommended(plant, p.make_reference(), Ts=p.Ts, **over).reset(0)
+            scale, over = _overrides(pt, plant, ref)
+            NSMC.recommended(plant, ref, Ts=p.Ts, **variant(plant, scale, over)).reset(0)
     with study_points(out, "any-arm-study", scheduler, workers) as client:
         jobs = [(pt, n, out / "points" / f"{point_id(pt, n, cycles)}.json")
                 for pt in pts for n in names]

@@ -28,7 +28,7 @@ from typing import Any
 from ..cli_format import HelpFormatter
 from ..controllers import NSMC, Controller
 from ..errors import ConfigError
-from ..io import atomic_write_text, finished_json, write_json
+from ..io import atomic_write_text, finished_json, output_folder, write_json
 from .paper import PaperScenario, controller_metrics, evaluate_claims
 from .sweep import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
 
@@ -107,9 +107,7 @@ def run_study(out_dir: str | Path, *, duration: float = 40.0, scheduler: str = "
     if not (isinstance(duration, int | float) and duration >= 2 * period):
         raise ConfigError("--duration", duration, f"a number of seconds >= {2 * period:g}")
     check_scheduler(scheduler)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    out = output_folder(out_dir)
     pts = points(grid)
     for p in pts:  # refuse a bad grid before running anything
         ReadingScenario(duration=duration,

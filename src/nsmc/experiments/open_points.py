@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,7 +20,7 @@ from ..cli_format import HelpFormatter
 from ..controllers import NSMC, SMC
 from ..controllers.nsmc import recommended_sizing
 from ..errors import ConfigError
-from ..io import atomic_write_text
+from ..io import atomic_write_text, output_folder
 from ..plants import TwoLinkArm
 from ..sim import SimOptions
 from ..trajectories import final_cycle, paper_reference
@@ -194,9 +193,7 @@ def register(sub: Any) -> None:
 
 def _main(args: Any) -> int:
     variants = None if args.variants is None else [v.strip() for v in args.variants.split(",")]
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    out = output_folder(args.out)
     # an unwritable place fails here, not after the runs; refused input leaves nothing
     made = [p for p in (out, *out.parents) if not p.exists()]
     out.mkdir(parents=True, exist_ok=True)

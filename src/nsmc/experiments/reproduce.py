@@ -16,6 +16,7 @@ from typing import Any
 
 from ..cli_format import HelpFormatter
 from ..errors import ConfigError
+from ..io import output_folder
 from ..sim.simulator import run_samples
 from .cold_start import say_if_compiling
 from .paper import (
@@ -93,9 +94,7 @@ def scenario_from_args(args: argparse.Namespace) -> PaperScenario:
 def _run(args: argparse.Namespace) -> int:
     controllers = parse_controllers(args.controllers)
     scenario = scenario_from_args(args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    out = output_folder(args.out)
     # the runs' size is refused before the note on compiling, so bad input stays one line
     run_samples(scenario.duration, scenario.options(), 2)
     if not args.no_progress:

@@ -48,7 +48,7 @@ import numpy as np
 from .. import __version__
 from ..controllers.registry import build_controller, preset, presets, spec_of
 from ..errors import ConfigError
-from ..io import atomic_write_text, remove_stale_temporaries, to_jsonable, write_json
+from ..io import atomic_write_text, output_folder, remove_stale_temporaries, to_jsonable, write_json
 from ..metrics import cycle_rms_error, evaluate
 from ..sim import SimOptions, SimulationResult, simulate_batch
 from .pipeline import Scenario, covers
@@ -416,9 +416,7 @@ def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
 
     ``arms``, ``scenarios``, ``controllers``: names (None: every registered one).
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    out = output_folder(out_dir)
     check_scheduler(scheduler)
     arm_names = list(arms) if arms is not None else list(_arm_registry())
     scen_names = list(scenarios) if scenarios is not None else list(suite_scenarios())

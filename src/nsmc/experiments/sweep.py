@@ -38,7 +38,7 @@ from typing import Any
 
 from ..cli_format import HelpFormatter
 from ..errors import ConfigError
-from ..io import atomic_write_text, remove_stale_temporaries, to_jsonable, write_json
+from ..io import atomic_write_text, output_folder, remove_stale_temporaries, to_jsonable, write_json
 from ..metrics import metric_names
 
 SCHEDULERS = ("processes", "threads", "synchronous")
@@ -232,9 +232,7 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
     from ..sim.simulator import run_samples
     from .config import scenario_from_dict
 
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", str(out), "a folder (a file of that name exists)")
+    out = output_folder(out_dir)
     check_scheduler(scheduler)
     points = expand(spec)
     # validate every point before spending time on any, or writing anything
