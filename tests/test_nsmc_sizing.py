@@ -214,7 +214,9 @@ def test_any_arm_command_measures_and_writes_the_table(tmp_path):
 @pytest.mark.parametrize("argv, field", [
     (["--arms", "nope"], "arm"), (["--set", "nope=1"], "--set"), (["--set", "mu"], "--set"),
     (["--set", "mu=-1.0"], "nsmc.mu"), (["--nn1-scale", "0"], "--nn1-scale"),
-    (["--cycles", "2"], "--cycles")])
+    (["--cycles", "2"], "--cycles"), (["--perturb", "nope=1"], "--perturb"),
+    (["--perturb", "mu=0"], "--perturb"), (["--perturb", "mu=1,x"], "--perturb"),
+    (["--perturb", "nn1_step=1"], "--perturb"), (["--perturb", "mu"], "--perturb")])
 def test_any_arm_refuses_bad_options(tmp_path, capsys, argv, field):
     from nsmc.cli import main
 
@@ -237,6 +239,27 @@ def test_any_arm_settings_reach_the_controller_not_the_twin():
     var = evaluate_arm(p, cycles=4, seeds=0, nn1_scale=0.3, **over)
     assert var["twin_cycle_rms"] == base["twin_cycle_rms"]
     assert var["cycle_rms"] != base["cycle_rms"]
+
+
+def test_a_perturbation_by_one_is_the_variant_and_others_reach_the_controller(tmp_path):
+    """--perturb KEY=1 measures exactly the unperturbed variant's targets; another factor
+    changes KEY in the controller (mu: the twin, whose networks are off, is unchanged),
+    and the table gets one column per factor."""
+    from nsmc.cli import main
+    from nsmc.experiments.any_arm import TARGETS
+
+    rc = main(["any-arm", "--arms", "pelican", "--cycles", "4", "--seeds", "0",
+               "--perturb", "mu=1,0.5", "--out", str(tmp_path), "--quiet"])
+    assert rc == 0
+    (row,) = json.loads((tmp_path / "any_arm.json").read_text())["rows"]
+    same, half = row["perturbed"]
+    assert (same["key"], same["factor"], half["factor"]) == ("mu", 1.0, 0.5)
+    assert half["value"] == pytest.approx(0.5 * same["value"])
+    for k in TARGETS:
+        assert same[k] == row[k], k
+        assert same["meets"][k] == row["meets"][k], k
+    assert half["final_vs_twin"] != row["final_vs_twin"]
+    assert "| `mu` x 1 | `mu` x 0.5 |" in (tmp_path / "any_arm.md").read_text()
 
 
 @pytest.mark.parametrize("name", ["paper", "slotine_li", "pelican", "lewis"])

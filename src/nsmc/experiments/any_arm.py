@@ -22,11 +22,13 @@ joint is within 2x of its final cycle). A second table gives, from each arm's mo
 control's peak over the reference as a fraction of NN1's output scale, the sliding
 loop's slowest rate h'(0) G_v K / M_jj (1/s; times Ts, the loop gain per sample) and
 the reference's rate (:func:`arm_characteristics`). ``--set KEY=VALUE`` and ``--nn1-scale F``
-measure a variant beside the rule (a study, not the preset). ``--config FILE`` adds the
-arm of a config (its plant, periodic reference, sim.Ts and sim.substeps): a user's own
-arm. ``--doc
-FILE`` rewrites the table between the markers ``<!-- any-arm:begin -->`` and
-``<!-- any-arm:end -->`` of FILE (``--marker NAME``: ``<!-- NAME:begin -->``).
+measure a variant beside the rule (a study, not the preset). ``--perturb KEY=F1,F2``
+measures the targets again with a numeric hyperparameter of the variant multiplied by
+each factor: a result that holds only at the rule's exact value is luck, not a rule.
+``--config FILE`` adds the arm of a config (its plant, periodic reference, sim.Ts and
+sim.substeps): a user's own arm. ``--doc FILE`` rewrites the tables between the markers
+``<!-- any-arm:begin -->`` and ``<!-- any-arm:end -->`` of FILE (``--marker NAME``:
+``<!-- NAME:begin -->``).
 """
 
 from __future__ import annotations
@@ -128,6 +130,44 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
     return _jsonable(out)
 
 
+def perturbed(preset: ArmPreset, key: str, factor: float, *, cycles: int = 10,
+              nn1_scale: float | None = None, **overrides: Any) -> dict[str, Any]:
+    """The targets of :func:`evaluate_arm` with hyperparameter ``key`` of the variant
+    multiplied by ``factor`` (in the controller and its twin; no divergence runs, so
+    that target is not counted): whether a result holds near the rule or only at it."""
+    plant, ref = preset.make_plant(), preset.make_reference()
+    given = variant(plant, nn1_scale, overrides)
+    base = NSMC.recommended(plant, ref, Ts=preset.Ts, **given).get_params()[key]
+    value = factor * np.asarray(base, dtype=float)
+    d = evaluate_arm(preset, cycles=cycles, seeds=0,
+                     **{**given, key: float(value) if value.ndim == 0 else value})
+    meets = {k: v for k, v in d["meets"].items() if k != "no_divergence"}
+    return {"key": key, "factor": factor, "value": value.tolist(), "success": d["success"],
+            "meets": meets, **{k: d[k] for k in TARGETS if k in d}}
+
+
+def parse_perturbations(items: list[str]) -> list[tuple[str, float]]:
+    """``KEY=F1,F2,...`` items as (key, factor) pairs; ConfigError naming
+    ``--perturb`` unless KEY is a numeric NSMC hyperparameter and each F a finite
+    factor > 0."""
+    allowed = "KEY=F1,F2,... with KEY a numeric NSMC hyperparameter and factors > 0"
+    defaults = NSMC.recommended().get_params()
+    out: list[tuple[str, float]] = []
+    for item in items:
+        key, sep, factors = item.partition("=")
+        key = key.strip()
+        numeric = key in defaults and key != "n_joints" and not isinstance(
+            defaults[key], bool | str) and np.asarray(defaults[key]).dtype.kind in "fi"
+        try:
+            fs = [float(x) for x in factors.split(",")] if sep else []
+        except ValueError:
+            fs = []
+        if not numeric or not fs or not all(math.isfinite(x) and x > 0 for x in fs):
+            raise ConfigError("--perturb", item, allowed)
+        out += [(key, x) for x in fs]
+    return out
+
+
 def arm_characteristics(preset: ArmPreset, controller: NSMC) -> dict[str, Any]:
     """What the outcome depends on that the sizing rule cannot see (it needs the model):
 
@@ -211,7 +251,28 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
         lines.append(f"| `{d['arm']}` | " + " | ".join(
             " / ".join(f"{x:.2g}" for x in d[k])
             for k in ("ueq_vs_nn1_scale", "sliding_rate", "reference_rate")) + " |")
+    if any(d.get("perturbed") for d in rows):
+        lines += ["", "The same targets with one hyperparameter of the variant multiplied "
+                  "(controller and twin; no divergence runs): targets met of 4, the missed "
+                  "ones with their worst joint's figure.", "", "| arm | " + " | ".join(
+                      f"`{q['key']}` x {q['factor']:g}" for q in rows[0]["perturbed"])
+                  + " |", "|---" * (1 + len(rows[0]["perturbed"])) + "|"]
+        for d in rows:
+            lines.append(f"| `{d['arm']}` | " + " | ".join(
+                _met(q) for q in d["perturbed"]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _met(q: dict[str, Any]) -> str:
+    if not q["success"]:
+        return "failed **x**"
+    missed = [k for k, ok in q["meets"].items() if not ok]
+    # 4 digits, so that a figure just beyond its target does not print as the target
+    shown = {"saturation": lambda v: f"{100 * v:.2g} %"}
+    figures = [k.replace("_", " ") + " " + shown.get(k, lambda v: f"{v:.4g}")(
+        float(np.max(q[k]))) for k in missed]
+    return f"{len(q['meets']) - len(missed)} / {len(q['meets'])}" + (
+        " **x** (" + ", ".join(figures) + ")" if missed else "")
 
 
 def _mrad(v: list[float]) -> str:
@@ -282,6 +343,7 @@ def _main(args: argparse.Namespace) -> int:
     if args.nn1_scale is not None and not (math.isfinite(args.nn1_scale)
                                            and args.nn1_scale > 0):
         raise ConfigError("--nn1-scale", args.nn1_scale, "a fraction of tau_max > 0")
+    perturb = parse_perturbations(args.perturb or [])
     for p in presets:  # a bad setting is refused before anything runs
         plant = p.make_plant()
         NSMC.recommended(plant, p.make_reference(), Ts=p.Ts,
@@ -290,8 +352,13 @@ def _main(args: argparse.Namespace) -> int:
     rows = []
     for p in presets:
         t0 = time.perf_counter()
-        rows.append(evaluate_arm(p, cycles=args.cycles, seeds=args.seeds,
-                                 nn1_scale=args.nn1_scale, **overrides))
+        row = evaluate_arm(p, cycles=args.cycles, seeds=args.seeds,
+                           nn1_scale=args.nn1_scale, **overrides)
+        if perturb:
+            row["perturbed"] = [perturbed(p, k, f, cycles=args.cycles,
+                                          nn1_scale=args.nn1_scale, **overrides)
+                                for k, f in perturb]
+        rows.append(row)
         if not args.quiet:
             print(f"nsmc any-arm: {p.name} done in {time.perf_counter() - t0:.1f} s",
                   file=sys.stderr)
@@ -300,7 +367,8 @@ def _main(args: argparse.Namespace) -> int:
         f" --cycles {args.cycles}" if args.cycles != 10 else "") + (
         f" --seeds {args.seeds}" if args.seeds != 10 else "") + (
         f" --nn1-scale {args.nn1_scale:g}" if args.nn1_scale is not None else "") + "".join(
-        f" --set {x}" for x in (args.set or []))
+        f" --set {x}" for x in (args.set or [])) + "".join(
+        f" --perturb {x}" for x in (args.perturb or []))
     text = table(rows, command)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "any_arm.json", json.dumps({"rows": rows}, indent=1))
@@ -335,5 +403,9 @@ def register(sub: Any) -> None:
                         "nn1_step=\"normalised\" (repeatable; a study beside the rule)")
     p.add_argument("--nn1-scale", metavar="F", type=float, default=None,
                    help="NN1's U_max as this fraction of tau_max (the rule: 0.5)")
+    p.add_argument("--perturb", metavar="KEY=F1,F2", action="append", default=None,
+                   help="also measure the targets with numeric hyperparameter KEY x each "
+                        "factor, e.g. mu=0.9,1.1: does a result hold near the rule? "
+                        "(repeatable)")
     p.add_argument("--quiet", action="store_true", help="no per-arm progress lines")
     p.set_defaults(func=_main)
