@@ -44,8 +44,17 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
     mu / (1 + |x|^2) with x that layer's input, Z for the hidden layer and the hidden
     outputs Y for the output layer: the normalised-gradient (NLMS) step, so the
     learning loop's gain does not grow as the hidden units open up).
-``nn1_leak``, ``nn1_leak_rule``
-    A leak on every NN1 weight, W += ... - mu sigma W (``"sigma"``-modification) or
+    ``"sliding_rate"``: each output's error signal is scaled so that one update moves
+    U_eq_hat,j by at most lam_j Ts U_c,j, with lam_j = ``nn1_rate_gain`` x the sliding
+    loop's rate h'(0) G_v,jj K_jj b_j and lam_j Ts <= ``nn1_rate_cap``. NN1's learning
+    is a loop around the sliding loop; linearised, the two ring unless the learning
+    gain stays below the sliding rate, which depends on the joint's inertia. b_j, about
+    (M^-1)_jj, is estimated online without a model: the change of the acceleration
+    measured over one sample, (q'_k - q'_k-1) / Ts, against the change of the torque
+    commanded the sample before, by least squares over the whole run, regularised
+    towards 0 (a joint learns once its own data show its inertia). It assumes the
+    commanded torque is applied (no saturation) and a q' clean enough to difference.
+, W += ... - mu sigma W (``"sigma"``-modification) or
     - mu sigma |U_c / U_max| W (``"e"``-modification, leak only while there is an
     error signal); 0 off. With the normalised step, mu in the leak is the hidden
     layer's step, mu / (1 + |Z|^2), for both layers.
@@ -101,7 +110,7 @@ from .switching import shifted_sigmoid
 NN2_INCREMENTS = ("per_sample", "rate")
 INTEGRALS = ("rectangle", "trapezoid")
 NN1_DERIVATIVES = ("printed", "exact")
-NN1_STEPS = ("plain", "normalised")
+NN1_STEPS = ("plain", "normalised", "sliding_rate")
 NN1_LEAK_RULES = ("sigma", "e")
 NN1_INPUTS = ("desired_and_state", "desired")
 
@@ -138,6 +147,10 @@ NP_NN1_DESIRED_ONLY = 25  # 1: NN1 sees X_d only (the X inputs held at 0)
 NP_GUARD = 26  # factor on K_jj and NN1's output weights of joint j at each layer crossing
 NP_GUARD_FLOOR = 27  # K_jj >= this x K_max,jj under the guard
 NP_GUARD_LEVEL = 28  # |S_j| a jump must exceed on both sides
+# the sliding-rate step (nn1_step = "sliding_rate"): per joint, NN1's learning gain is
+# kappa x the sliding loop's rate h'(0) G_v,jj K_jj b_j, b_j ~ (M^-1)_jj estimated online
+NP_NN1_RATE = 29  # kappa; 0 off
+NP_NN1_RATE_CAP = 30  # the learning gain per sample is at most this
 NP_HEADER = 32
 
 
@@ -160,8 +173,14 @@ def nsmc_p_offsets(m):
 #: the learned state (first N_LEARNED blocks) and scratch of ``s``, in storage order:
 #: the one declaration of NSMC's state layout (shapes by :func:`nsmc_state_shapes`)
 STATE_BLOCKS = ("W_z", "W_y", "G", "K", "int_h", "h_prev", "S_prev", "count",
-                "Z", "Y", "dy", "E")
-N_LEARNED = 8
+                "rate_est", "Z", "Y", "dy", "E")
+N_LEARNED = 9
+#: the estimator's columns per joint: the previous sample's measured q', acceleration
+#: (q'_k - q'_k-1) / Ts, the two previous torques, and the sums of d_acc d_tau, d_tau^2
+RATE_EST_COLS = 6
+#: its regulariser: the sums start as if 100 samples of d_tau = 1e-3 K_max,jj had shown
+#: b_j = 0, so a joint's learning gain stays ~0 until its own data outweigh that
+RATE_EST_PRIOR = 100.0 * 1e-3 ** 2
 #: blocks that are vectors (stored with one column in nsmc_state_shapes)
 VECTOR_BLOCKS = ("int_h", "h_prev", "S_prev", "count", "Z", "Y", "dy", "E")
 
@@ -171,12 +190,13 @@ def nsmc_state_shapes(m):
     """(rows, cols) of each block of STATE_BLOCKS for m joints (n = 2m states):
     W_z (4n, 2n + 1) hidden weights with bias column, W_y (m, 4n + 1) output weights,
     G (m, n), K (m, m), Int h(S), h(S) and S of the previous sample (m), the sample
-    count; scratch: Z (2n + 1), hidden outputs Y (4n + 1), output deltas (m), E (n)."""
+    count, the sliding-rate step's estimator per joint (m, RATE_EST_COLS); scratch: Z
+    (2n + 1), hidden outputs Y (4n + 1), output deltas (m), E (n)."""
     n = 2 * m
     nz = 2 * n + 1  # inputs + bias input
     nh = 4 * n + 1  # hidden + bias unit
     return ((4 * n, nz), (m, nh), (m, n), (m, m), (m, 1), (m, 1), (m, 1), (1, 1),
-            (nz, 1), (nh, 1), (m, 1), (n, 1))
+            (m, RATE_EST_COLS), (nz, 1), (nh, 1), (m, 1), (n, 1))
 
 
 @kernel(inline=True)
@@ -191,12 +211,14 @@ def nsmc_s_offsets(m):
     o_hprev = o_int + b[4][0] * b[4][1]
     o_sprev = o_hprev + b[5][0] * b[5][1]
     o_count = o_sprev + b[6][0] * b[6][1]
-    o_z = o_count + b[7][0] * b[7][1]
-    o_y = o_z + b[8][0] * b[8][1]
-    o_dy = o_y + b[9][0] * b[9][1]
-    o_e = o_dy + b[10][0] * b[10][1]
-    end = o_e + b[11][0] * b[11][1]
-    return o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count, o_z, o_y, o_dy, o_e, end
+    o_rate = o_count + b[7][0] * b[7][1]
+    o_z = o_rate + b[8][0] * b[8][1]
+    o_y = o_z + b[9][0] * b[9][1]
+    o_dy = o_y + b[10][0] * b[10][1]
+    o_e = o_dy + b[11][0] * b[11][1]
+    end = o_e + b[12][0] * b[12][1]
+    return (o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count, o_rate, o_z, o_y, o_dy,
+            o_e, end)
 
 
 @kernel
@@ -218,7 +240,7 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
     nz = 2 * n + 1
     nh = 4 * n + 1
     o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, _ = nsmc_p_offsets(m)
-    (o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count,
+    (o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count, o_rate,
      o_z, o_y, o_dy, o_e, _) = nsmc_s_offsets(m)
     Ts = p[NP_TS]
     Sb = p[NP_SB]
@@ -237,6 +259,20 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
         for i in range(n):
             S += s[o_g + j * n + i] * s[o_e + i]
         diag[d_S + j] = S
+    # ---- the sliding-rate step's estimator: the acceleration over the last sample is
+    # the response to the torque of the sample before, so the change of one over the
+    # change of the other is b_j ~ (M^-1)_jj (least squares over the whole run)
+    if p[NP_NN1_RATE] != 0.0:
+        for j in range(m):
+            r = o_rate + j * RATE_EST_COLS
+            acc = (dq[j] - s[r]) / Ts
+            if s[o_count] >= 3.0:
+                da = acc - s[r + 1]
+                dt = s[r + 2] - s[r + 3]
+                s[r + 4] += da * dt
+                s[r + 5] += dt * dt
+            s[r] = dq[j]
+            s[r + 1] = acc
     # ---- sample-rate guard: S_j crossed the whole boundary layer in one sample, the
     # signature of a sampled loop gain above 2; joint j's K and NN1 output weights shrink
     if p[NP_GUARD] != 0.0:
@@ -310,6 +346,11 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
             s[o_dy + j] = 0.0
     for j in range(m):
         tau[j] = diag[d_ueq + j] + diag[d_uc + j]  # (14)
+    if p[NP_NN1_RATE] != 0.0:
+        for j in range(m):
+            r = o_rate + j * RATE_EST_COLS
+            s[r + 3] = s[r + 2]
+            s[r + 2] = tau[j]
 
     # ---- NN1 update (25), (29)-(30): hidden deltas use W_y before its update
     if use_nn1 and p[NP_LEARN_NN1] != 0.0:
@@ -319,6 +360,35 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
             for j in range(m):
                 if abs(diag[d_uc + j]) < p[NP_NN1_DEAD_ZONE] * p[o_umax + j]:
                     s[o_dy + j] = 0.0
+        if p[NP_NN1_RATE] != 0.0 and mu > 0.0:
+            # per joint, scale the error signal so that the update moves U_eq_hat,k by
+            # at most lam_k Ts U_c,k (first order, g' <= 1/2): lam_k = kappa x the
+            # estimated sliding rate, lam_k Ts capped; Q_k is the squared norm of the
+            # update direction of output k (docs/any_manipulator.md)
+            zz = 0.0
+            for i in range(nz):
+                zz += s[o_z + i] * s[o_z + i]
+            yy = 0.0
+            for i in range(nh):
+                yy += s[o_y + i] * s[o_y + i]
+            for k in range(m):
+                r = o_rate + k * RATE_EST_COLS
+                kk = p[o_kmax + k * m + k]
+                reg = RATE_EST_PRIOR * kk * kk
+                b = s[r + 4] / (s[r + 5] + reg)
+                if b < 0.0:
+                    b = 0.0
+                gain = p[NP_NN1_RATE] * 0.5 * s[o_g + k * n + m + k] * s[o_k + k * m + k] \
+                    * b * Ts
+                if gain > p[NP_NN1_RATE_CAP]:
+                    gain = p[NP_NN1_RATE_CAP]
+                w2 = 0.0
+                for jh in range(4 * n):
+                    yj = s[o_y + jh]
+                    w = s[o_wy + k * nh + jh] * (1.0 - yj * yj)
+                    w2 += w * w
+                q2 = yy + 0.5 * hf * zz * w2 + 1e-300
+                s[o_dy + k] *= gain / (mu * 0.25 * q2)
         mu_out = mu
         if p[NP_NN1_NORMALISED] != 0.0:  # each layer's step over 1 + |its input|^2
             zz = 0.0
@@ -466,8 +536,8 @@ class NSMC(Controller):
         U = K h(G E).
     weight_init : float
         NN1 weights start uniform in [-weight_init, weight_init] from the seed.
-    nn1_step, nn1_leak, nn1_leak_rule, nn1_dead_zone, nn1_weight_max, nn1_inputs : see
-        module docstring (NN1 stabilisers; off by default).
+    nn1_step, nn1_leak, nn1_leak_rule, nn1_dead_zone, nn1_weight_max, nn1_inputs,
+    nn1_rate_gain, nn1_rate_cap : see module docstring (NN1 stabilisers; off by default).
     gain_backoff, gain_backoff_floor : see module docstring (the sample-rate guard; off
         by default).
     """
@@ -507,6 +577,8 @@ class NSMC(Controller):
     gain_backoff: float
     gain_backoff_floor: float
     gain_backoff_level: float
+    nn1_rate_gain: float
+    nn1_rate_cap: float
 
     def __init__(
         self, *, n_joints: int = 2, Ts: float = PAPER_TS, mu: float = PAPER_MU,
@@ -523,7 +595,8 @@ class NSMC(Controller):
         nn1_leak_rule: str = "sigma", nn1_dead_zone: float = 0.0,
         nn1_weight_max: float = math.inf, nn1_inputs: str = "desired_and_state",
         gain_backoff: float = 0.0, gain_backoff_floor: float = 1e-3,
-        gain_backoff_level: float = 2.0,
+        gain_backoff_level: float = 2.0, nn1_rate_gain: float = 0.7,
+        nn1_rate_cap: float = 0.2,
     ) -> None:
         self._store(
             n_joints=n_joints, Ts=Ts, mu=mu, gammas=gammas, G_init=G_init, G_min=G_min,
@@ -538,6 +611,7 @@ class NSMC(Controller):
             nn1_dead_zone=nn1_dead_zone, nn1_weight_max=nn1_weight_max,
             nn1_inputs=nn1_inputs, gain_backoff=gain_backoff,
             gain_backoff_floor=gain_backoff_floor, gain_backoff_level=gain_backoff_level,
+            nn1_rate_gain=nn1_rate_gain, nn1_rate_cap=nn1_rate_cap,
         )
 
     # --- presets ---------------------------------------------------------------------
@@ -672,7 +746,11 @@ class NSMC(Controller):
                  "0 (off) or a factor in (0, 1)"),
                 ("gain_backoff_floor", lambda x: 0.0 < x <= 1.0,
                  "a fraction of K_max in (0, 1]"),
-                ("gain_backoff_level", lambda x: 0.0 < x < math.inf, "a level > 0 of S")):
+                ("gain_backoff_level", lambda x: 0.0 < x < math.inf, "a level > 0 of S"),
+                ("nn1_rate_gain", lambda x: 0.0 < x < math.inf,
+                 "a factor > 0 on the estimated sliding rate"),
+                ("nn1_rate_cap", lambda x: 0.0 < x <= 1.0,
+                 "a learning gain per sample in (0, 1]")):
             x = getattr(self, key)
             try:
                 v[key] = float(x)
@@ -723,6 +801,9 @@ class NSMC(Controller):
         p[NP_GUARD] = v["gain_backoff"]
         p[NP_GUARD_FLOOR] = v["gain_backoff_floor"] if v["gain_backoff"] else 0.0
         p[NP_GUARD_LEVEL] = v["gain_backoff_level"] if v["gain_backoff"] else 0.0
+        rate = self.nn1_step == "sliding_rate"
+        p[NP_NN1_RATE] = v["nn1_rate_gain"] if rate else 0.0
+        p[NP_NN1_RATE_CAP] = v["nn1_rate_cap"] if rate else 0.0
         p[o_umax:o_umax + m] = v["U_max"]
         p[o_zmax:o_zmax + 2 * n] = v["input_max"]
         p[o_gmin:o_gmin + m * n] = v["G_min"].ravel()

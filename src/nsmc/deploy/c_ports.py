@@ -91,10 +91,10 @@ NSMC_SLOTS = ("NP_M", "NP_MU", "NP_G1", "NP_G2", "NP_G3", "NP_G4", "NP_SB", "NP_
               "NP_NN1_EMOD", "NP_NN1_DEAD_ZONE", "NP_NN1_WEIGHT_MAX", "NP_GUARD",
               "NP_GUARD_FLOOR", "NP_GUARD_LEVEL")
 NSMC_P_OFFSETS = ("UMAX", "ZMAX", "GMIN", "GMAX", "KMIN", "KMAX", "GMASK", "KMASK", "END")
-NSMC_S_OFFSETS = ("WZ", "WY", "G", "K", "INT", "HPREV", "SPREV", "COUNT", "Z", "Y", "DY",
-                  "E", "END")
+NSMC_S_OFFSETS = ("WZ", "WY", "G", "K", "INT", "HPREV", "SPREV", "COUNT", "RATE", "Z", "Y",
+                  "DY", "E", "END")
 NSMC_STATE_BLOCKS = ("W_z", "W_y", "G", "K", "int_h", "h_prev", "S_prev", "count",
-                     "Z", "Y", "dy", "E")
+                     "rate_est", "Z", "Y", "dy", "E")
 
 
 @register_c_port("nsmc")

@@ -1,0 +1,128 @@
+"""NSMC's sliding-rate step (nn1_step = "sliding_rate"): each joint's NN1 learning gain is
+nn1_rate_gain x the sliding loop's rate h'(0) G_v,jj K_jj b_j, with b_j ~ (M^-1)_jj
+estimated online from the controller's own torque and the measured velocity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nsmc.controllers import NSMC
+from nsmc.controllers.nsmc import (
+    NP_NN1_RATE,
+    NP_NN1_RATE_CAP,
+    RATE_EST_PRIOR,
+)
+from nsmc.errors import ConfigError
+from nsmc.plants import PlantBase
+from nsmc.sim import SimOptions, simulate
+from nsmc.trajectories import Sinusoid
+
+
+class _Inertias(PlantBase):
+    """Two decoupled rigid joints, J q'' = tau: over a sample with tau held, RK4 gives
+    q'_k+1 - q'_k = Ts tau_k / J exactly."""
+
+    n_joints = 2
+
+    def __init__(self, J=(0.8, 0.05), tau_max=(50.0, 10.0)):
+        self.J = np.asarray(J, float)
+        self.tau_max = np.asarray(tau_max, float)
+
+    def forward_dynamics(self, q, dq, tau):
+        return np.asarray(tau, float) / self.J
+
+
+def _rate_nsmc(plant, ref, **kw):
+    return NSMC.recommended(plant, ref, Ts=0.002, nn1_step="sliding_rate", **kw)
+
+
+def _estimate(c):
+    """b_j as the kernel computes it from the estimator's sums."""
+    v = c.state_layout().views(c.state_)
+    Kmax = np.diag(np.asarray(c.get_params()["K_max"], float))
+    est = v["rate_est"]
+    return est[:, 4] / (est[:, 5] + RATE_EST_PRIOR * Kmax ** 2)
+
+
+def test_the_estimate_is_each_joints_inverse_inertia():
+    """On J q'' = tau the measured acceleration over a sample is tau / J of the sample
+    before, so the least-squares estimate is 1/J up to its regulariser."""
+    plant = _Inertias()
+    ref = Sinusoid(amplitude=(0.5, 0.8), frequency=(0.5, 0.7))
+    c = _rate_nsmc(plant, ref)
+    r = simulate(plant, c, ref, 2.0, options=SimOptions(Ts=0.002), initial_error=[0.1, 0.1])
+    assert r.success
+    est = c.state_layout().views(c.state_)["rate_est"]
+    # the sums' ratio is the identity; the regulariser pulls the estimate towards 0 by
+    # reg / (sum d_tau^2 + reg), here a few tenths of a percent after 2 s
+    np.testing.assert_allclose(est[:, 4] / est[:, 5], 1.0 / plant.J, rtol=1e-9)
+    np.testing.assert_allclose(_estimate(c), 1.0 / plant.J, rtol=1e-2)
+    assert np.all(_estimate(c) < 1.0 / plant.J)
+
+
+def _one_update(kappa, cap, b):
+    """U_eq_hat's change over one learning update at a held input, NN2 off, with the
+    estimator's sums set so that b_j is ``b``; and this sample's U_c."""
+    c = NSMC.recommended(nn1_step="sliding_rate", adapt_nn2=False, nn1_rate_gain=kappa,
+                         nn1_rate_cap=cap).reset(0)
+    v = c.state_layout().views(c.state_)
+    Kmax = np.diag(np.asarray(c.get_params()["K_max"], float))
+    big = 1e12  # sums that swamp the regulariser
+    v["rate_est"][:, 5] = big
+    v["rate_est"][:, 4] = np.asarray(b) * (big + RATE_EST_PRIOR * Kmax ** 2)
+    v["count"][...] = 10.0  # past the estimator's start-up
+    q, dq = np.zeros(2), np.zeros(2)
+    qd, dqd = np.array([0.01, -0.005]), np.zeros(2)
+    est0 = v["rate_est"].copy()
+
+    def step():
+        v["rate_est"][...] = est0  # the same estimate for both samples
+        c.step(0.0, q, dq, qd, dqd, np.zeros(2))
+        return {k: np.array(x) for k, x in c.diagnostics.items()}
+
+    d0, d1 = step(), step()
+    return np.asarray(d1["U_eq"]) - np.asarray(d0["U_eq"]), np.asarray(d0["U_c"]), c
+
+
+@pytest.mark.parametrize("kappa, cap", [(0.7, 0.2), (0.3, 0.2), (0.7, 0.01)])
+def test_one_update_moves_the_output_by_the_gain_times_the_error_signal(kappa, cap):
+    """With small initial weights (g' ~ 1/2, the other output's cross term ~0) one
+    update moves U_eq_hat,j by lam_j Ts U_c,j, lam_j Ts = min(kappa h'(0) G_v K_jj b_j Ts,
+    cap)."""
+    b = np.array([2.0, 30.0])
+    dU, Uc, c = _one_update(kappa, cap, b)
+    p = c.get_params()
+    Gv = np.diag(np.asarray(p["G_init"], float)[:, 2:])
+    K = np.diag(np.asarray(p["K_init"], float))
+    gain = np.minimum(kappa * 0.5 * Gv * K * b * 0.002, cap)
+    assert np.all(np.abs(Uc) > 1.0)
+    np.testing.assert_allclose(dU, gain * Uc, rtol=0.02)
+
+
+def test_off_by_default_its_slots_and_estimator_stay_zero():
+    plant = _Inertias()
+    ref = Sinusoid(amplitude=(0.5, 0.8), frequency=(0.5, 0.7))
+    for c in (NSMC.paper(), NSMC.recommended(), NSMC.recommended(plant, ref, Ts=0.002)):
+        c.reset(0)
+        assert c.params_[NP_NN1_RATE] == 0.0 and c.params_[NP_NN1_RATE_CAP] == 0.0
+    c = NSMC.recommended(plant, ref, Ts=0.002)
+    simulate(plant, c, ref, 0.2, options=SimOptions(Ts=0.002), initial_error=[0.1, 0.1])
+    assert not np.any(c.state_layout().views(c.state_)["rate_est"])
+
+
+@pytest.mark.parametrize("key, value", [
+    ("nn1_rate_gain", 0.0), ("nn1_rate_gain", -1.0), ("nn1_rate_gain", float("inf")),
+    ("nn1_rate_gain", True), ("nn1_rate_cap", 0.0), ("nn1_rate_cap", 1.5),
+    ("nn1_rate_cap", "x")])
+def test_bad_values_are_refused(key, value):
+    with pytest.raises(ConfigError, match=f"nsmc.{key}"):
+        NSMC.recommended(nn1_step="sliding_rate", **{key: value}).reset(0)
+
+
+def test_the_c_export_refuses_it_by_name(tmp_path):
+    from nsmc.deploy.export_c import export_c
+
+    c = NSMC.recommended(nn1_step="sliding_rate").reset(0)
+    with pytest.raises(ConfigError, match="NP_NN1_RATE"):
+        export_c(c, tmp_path)
