@@ -158,6 +158,9 @@ NSMC_OPTIONS = {
     # a low level makes the guard fire on the paper arm (checked in test_guard_fires)
     "gain_backoff": dict(gain_backoff=0.9, gain_backoff_floor=0.05,
                          gain_backoff_level=0.005),
+    # the estimator and the per-joint step; the elbow's gain per sample (~0.65) meets
+    # the cap 0.2, the base joint's (~0.06) does not
+    "sliding_rate": dict(nn1_step="sliding_rate"),
 }
 
 

@@ -120,9 +120,16 @@ def test_bad_values_are_refused(key, value):
         NSMC.recommended(nn1_step="sliding_rate", **{key: value}).reset(0)
 
 
-def test_the_c_export_refuses_it_by_name(tmp_path):
-    from nsmc.deploy.export_c import export_c
+def test_the_c_parity_case_meets_the_cap_on_the_elbow_only():
+    """tests/test_export_c.py's "sliding_rate" case (2 s of the paper scenario): by its
+    end the estimated elbow gain per sample is above the cap 0.2 (so the cap acts) and
+    the base joint's below it."""
+    from nsmc.plants import TwoLinkArm
+    from nsmc.trajectories import paper_reference
 
-    c = NSMC.recommended(nn1_step="sliding_rate").reset(0)
-    with pytest.raises(ConfigError, match="NP_NN1_RATE"):
-        export_c(c, tmp_path)
+    c = NSMC.recommended(nn1_step="sliding_rate")
+    simulate(TwoLinkArm.paper(), c, paper_reference(), 2.0,
+             options=SimOptions(Ts=0.002, substeps=4), initial_error=(0.1, 0.1))
+    v = c.state_layout().views(c.state_)
+    gain = 0.7 * 0.5 * np.diag(v["G"][:, 2:]) * np.diag(v["K"]) * _estimate(c) * 0.002
+    assert gain[0] < 0.2 < gain[1], gain

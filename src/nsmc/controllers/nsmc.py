@@ -180,7 +180,7 @@ N_LEARNED = 9
 RATE_EST_COLS = 6
 #: its regulariser: the sums start as if 100 samples of d_tau = 1e-3 K_max,jj had shown
 #: b_j = 0, so a joint's learning gain stays ~0 until its own data outweigh that
-RATE_EST_PRIOR = 100.0 * 1e-3 ** 2
+RATE_EST_PRIOR = 1e-4
 #: blocks that are vectors (stored with one column in nsmc_state_shapes)
 VECTOR_BLOCKS = ("int_h", "h_prev", "S_prev", "count", "Z", "Y", "dy", "E")
 
