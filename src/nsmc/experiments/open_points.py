@@ -71,6 +71,9 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                               {**REC, "nn1_dead_zone": 0.02}),
     "recommended_projection": ("recommended, NN1 weights projected onto [-2, 2]",
                                {**REC, "nn1_weight_max": 2.0}),
+    "recommended_sliding_rate": ("recommended, each joint's NN1 learning gain 0.7 x its "
+                                 "sliding rate from the online inertia estimate",
+                                 {**REC, "nn1_step": "sliding_rate"}),
 }
 
 
