@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -276,3 +277,25 @@ def test_a_config_kind_is_the_api_rule_on_every_arm(name):
         for k in a:
             np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
         np.testing.assert_allclose(a["U_max"], NN1_SCALE_FRACTION * np.asarray(plant.tau_max))
+
+
+def test_a_config_arm_runs_under_its_sim_section_without_its_disturbance():
+    """nsmc any-arm --config takes the config's sensors (they change the run) but not its
+    disturbance or plant change; a sample time other than the arm's is refused."""
+    from nsmc.experiments.any_arm import evaluate_arm, preset_from_config, sensors_from_config
+    from nsmc.sim import SimOptions
+
+    root = Path(__file__).resolve().parents[1] / "examples"
+    dd = sensors_from_config(root / "dd_arm.toml")
+    assert dd.disturbance is None and dd.change_time is None and dd.change_plant is None
+    assert (dd.Ts, dd.substeps) == (0.002, 4)
+    sens = sensors_from_config(root / "paper_arm_sensors.toml")
+    assert (sens.noise_q, sens.encoder_counts, sens.velocity_estimator) == (
+        1e-4, 65536, "backward_difference")
+    p = preset_from_config(root / "paper_arm_sensors.toml")
+    clean = evaluate_arm(p, cycles=4, seeds=0)
+    noisy = evaluate_arm(p, cycles=4, seeds=0, options=sens)
+    assert clean["success"] and noisy["success"]
+    assert noisy["twin_cycle_rms"] != clean["twin_cycle_rms"]
+    with pytest.raises(ConfigError, match="sim.Ts"):
+        evaluate_arm(p, cycles=4, seeds=0, options=SimOptions(Ts=0.001))

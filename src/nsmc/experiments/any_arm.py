@@ -25,8 +25,9 @@ the reference's rate (:func:`arm_characteristics`). ``--set KEY=VALUE`` and ``--
 measure a variant beside the rule (a study, not the preset). ``--perturb KEY=F1,F2``
 measures the targets again with a numeric hyperparameter of the variant multiplied by
 each factor: a result that holds only at the rule's exact value is luck, not a rule.
-``--config FILE`` adds the arm of a config (its plant, periodic reference, sim.Ts and
-sim.substeps): a user's own arm. ``--doc FILE`` rewrites the tables between the markers
+``--config FILE`` adds the arm of a config (its plant, periodic reference and [sim]
+section: sample time, substeps, sensors, delay; not its disturbance or plant change):
+a user's own arm, with its own sensors. ``--doc FILE`` rewrites the tables between the markers
 ``<!-- any-arm:begin -->`` and ``<!-- any-arm:end -->`` of FILE (``--marker NAME``:
 ``<!-- NAME:begin -->``).
 """
@@ -73,17 +74,24 @@ def variant(plant: Any, nn1_scale: float | None, overrides: dict[str, Any]) -> d
 
 def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 0.1,
                  seeds: int = 10, max_error: float = 0.2, nn1_scale: float | None = None,
-                 **overrides: Any) -> dict[str, Any]:
+                 options: SimOptions | None = None, **overrides: Any) -> dict[str, Any]:
     """The targets' figures for the recommended NSMC on one arm (JSON-ready).
 
     ``overrides`` change NSMC hyperparameters of both the controller and its twin (NN1
     options do nothing in the twin); ``nn1_scale`` sets NN1's U_max to that fraction of
-    the arm's torque limits instead of the rule's 0.5."""
+    the arm's torque limits instead of the rule's 0.5. ``options``: the simulation's
+    options (sensors, delay; a config's [sim]) instead of the preset's Ts and substeps;
+    its Ts must be the preset's."""
     plant, ref = preset.make_plant(), preset.make_reference()
     overrides = variant(plant, nn1_scale, overrides)
     m = int(plant.n_joints)
-    opts = SimOptions(Ts=preset.Ts) if preset.substeps is None else SimOptions(
-        Ts=preset.Ts, substeps=preset.substeps)
+    if options is not None:
+        if options.Ts != preset.Ts:
+            raise ConfigError("sim.Ts", options.Ts, f"the arm's sample time {preset.Ts:g} s")
+        opts = options
+    else:
+        opts = SimOptions(Ts=preset.Ts) if preset.substeps is None else SimOptions(
+            Ts=preset.Ts, substeps=preset.substeps)
     # whole samples covering every cycle (a period off the sample grid, as 2 pi s, would
     # otherwise leave the last cycle a fraction of a sample short, and uncounted)
     duration = (math.ceil(cycles * preset.period / preset.Ts - 1e-6) + 1) * preset.Ts
@@ -131,7 +139,8 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
 
 
 def perturbed(preset: ArmPreset, key: str, factor: float, *, cycles: int = 10,
-              nn1_scale: float | None = None, **overrides: Any) -> dict[str, Any]:
+              nn1_scale: float | None = None, options: SimOptions | None = None,
+              **overrides: Any) -> dict[str, Any]:
     """The targets of :func:`evaluate_arm` with hyperparameter ``key`` of the variant
     multiplied by ``factor`` (in the controller and its twin; no divergence runs, so
     that target is not counted): whether a result holds near the rule or only at it."""
@@ -139,7 +148,7 @@ def perturbed(preset: ArmPreset, key: str, factor: float, *, cycles: int = 10,
     given = variant(plant, nn1_scale, overrides)
     base = NSMC.recommended(plant, ref, Ts=preset.Ts, **given).get_params()[key]
     value = factor * np.asarray(base, dtype=float)
-    d = evaluate_arm(preset, cycles=cycles, seeds=0,
+    d = evaluate_arm(preset, cycles=cycles, seeds=0, options=options,
                      **{**given, key: float(value) if value.ndim == 0 else value})
     meets = {k: v for k, v in d["meets"].items() if k != "no_divergence"}
     return {"key": key, "factor": factor, "value": value.tolist(), "success": d["success"],
@@ -310,6 +319,17 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def sensors_from_config(path: str | Path) -> SimOptions:
+    """A config's [sim] options (sample time, substeps, sensors, delay, saturation)
+    without its disturbance and plant change, which would move the cycles' figures."""
+    from dataclasses import replace
+
+    from .config import load_config
+
+    return replace(load_config(path).options, disturbance=None, change_time=None,
+                   change_plant=None)
+
+
 def preset_from_config(path: str | Path) -> ArmPreset:
     """An arm from a config file: its plant, its reference (periodic: the cycles are its
     periods), its sim.Ts and sim.substeps; its controller, run and other sections are
@@ -335,6 +355,9 @@ def _main(args: argparse.Namespace) -> int:
         names = [s for s in args.arms.split(",") if s]
     presets = [arm(n) for n in names]  # ConfigError names an unknown arm
     presets += [preset_from_config(c) for c in args.config or []]
+    # a config arm runs under its [sim] section (sensors too); a standard arm under none
+    sims: list[SimOptions | None] = [None] * len(names) + [
+        sensors_from_config(c) for c in args.config or []]
     if args.seeds < 0:
         raise ConfigError("--seeds", args.seeds, "an integer >= 0")
     if args.cycles < SKIP + 1:
@@ -350,12 +373,12 @@ def _main(args: argparse.Namespace) -> int:
                          **variant(plant, args.nn1_scale, overrides)).reset(0)
     out = Path(args.out)
     rows = []
-    for p in presets:
+    for p, sim in zip(presets, sims, strict=True):
         t0 = time.perf_counter()
         row = evaluate_arm(p, cycles=args.cycles, seeds=args.seeds,
-                           nn1_scale=args.nn1_scale, **overrides)
+                           nn1_scale=args.nn1_scale, options=sim, **overrides)
         if perturb:
-            row["perturbed"] = [perturbed(p, k, f, cycles=args.cycles,
+            row["perturbed"] = [perturbed(p, k, f, cycles=args.cycles, options=sim,
                                           nn1_scale=args.nn1_scale, **overrides)
                                 for k, f in perturb]
         rows.append(row)
@@ -393,7 +416,8 @@ def register(sub: Any) -> None:
                    "(default %(default)s)")
     p.add_argument("--config", metavar="FILE", action="append", default=None,
                    help="also (without --arms: only) the arm of this config: its plant, "
-                        "periodic reference, sim.Ts and sim.substeps (repeatable)")
+                        "periodic reference and [sim] section, sensors included "
+                        "(repeatable)")
     p.add_argument("--doc", default=None, help="also rewrite the table in this markdown file")
     p.add_argument("--marker", metavar="NAME", default="any-arm",
                    help="--doc's markers <!-- NAME:begin --> .. <!-- NAME:end --> "
