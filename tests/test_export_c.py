@@ -159,8 +159,8 @@ NSMC_OPTIONS = {
     "gain_backoff": dict(gain_backoff=0.9, gain_backoff_floor=0.05,
                          gain_backoff_level=0.005),
     # the estimator and the per-joint step; the elbow's gain per sample (~0.65) meets
-    # the cap 0.2, the base joint's (~0.06) does not
-    "sliding_rate": dict(nn1_step="sliding_rate"),
+    # the cap 0.1, the base joint's (~0.06) does not
+    "sliding_rate": dict(nn1_step="sliding_rate", nn1_rate_cap=0.1),
 }
 
 

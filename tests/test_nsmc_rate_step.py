@@ -122,14 +122,14 @@ def test_bad_values_are_refused(key, value):
 
 def test_the_c_parity_case_meets_the_cap_on_the_elbow_only():
     """tests/test_export_c.py's "sliding_rate" case (2 s of the paper scenario): by its
-    end the estimated elbow gain per sample is above the cap 0.2 (so the cap acts) and
-    the base joint's below it."""
+    end the estimated elbow gain per sample is above that case's cap 0.1 (so the cap
+    acts) and the base joint's below it."""
     from nsmc.plants import TwoLinkArm
     from nsmc.trajectories import paper_reference
 
-    c = NSMC.recommended(nn1_step="sliding_rate")
+    c = NSMC.recommended(nn1_step="sliding_rate", nn1_rate_cap=0.1)
     simulate(TwoLinkArm.paper(), c, paper_reference(), 2.0,
              options=SimOptions(Ts=0.002, substeps=4), initial_error=(0.1, 0.1))
     v = c.state_layout().views(c.state_)
     gain = 0.7 * 0.5 * np.diag(v["G"][:, 2:]) * np.diag(v["K"]) * _estimate(c) * 0.002
-    assert gain[0] < 0.2 < gain[1], gain
+    assert gain[0] < 0.1 < gain[1], gain

@@ -46,7 +46,9 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
     learning loop's gain does not grow as the hidden units open up).
     ``"sliding_rate"``: each output's error signal is scaled so that one update moves
     U_eq_hat,j by at most lam_j Ts U_c,j, with lam_j = ``nn1_rate_gain`` x the sliding
-    loop's rate h'(0) G_v,jj K_jj b_j and lam_j Ts <= ``nn1_rate_cap``. NN1's learning
+    loop's rate h'(0) G_v,jj K_jj b_j and lam_j Ts <= ``nn1_rate_cap`` (0.05: with noisy
+    encoders a cap of 0.15 lets the learning loop run away, 0.1 and 0.05 do not;
+    docs/any_manipulator.md). NN1's learning
     is a loop around the sliding loop; linearised, the two ring unless the learning
     gain stays below the sliding rate, which depends on the joint's inertia. b_j, about
     (M^-1)_jj, is estimated online without a model: the change of the acceleration
@@ -596,7 +598,7 @@ class NSMC(Controller):
         nn1_weight_max: float = math.inf, nn1_inputs: str = "desired_and_state",
         gain_backoff: float = 0.0, gain_backoff_floor: float = 1e-3,
         gain_backoff_level: float = 2.0, nn1_rate_gain: float = 0.7,
-        nn1_rate_cap: float = 0.2,
+        nn1_rate_cap: float = 0.05,
     ) -> None:
         self._store(
             n_joints=n_joints, Ts=Ts, mu=mu, gammas=gammas, G_init=G_init, G_min=G_min,
