@@ -90,14 +90,39 @@ def test_one_update_moves_the_output_by_the_gain_times_the_error_signal(kappa, c
     """With small initial weights (g' ~ 1/2, the other output's cross term ~0) one
     update moves U_eq_hat,j by lam_j Ts U_c,j, lam_j Ts = min(kappa h'(0) G_v K_jj b_j Ts,
     cap)."""
-    b = np.array([2.0, 30.0])
+    b = np.array([0.2, 1.0])  # uncapped gains 0.056 / 0.112 (kappa 0.7), 0.024 / 0.048
     dU, Uc, c = _one_update(kappa, cap, b)
     p = c.get_params()
     Gv = np.diag(np.asarray(p["G_init"], float)[:, 2:])
     K = np.diag(np.asarray(p["K_init"], float))
-    gain = np.minimum(kappa * 0.5 * Gv * K * b * 0.002, cap)
+    free = kappa * 0.5 * Gv * K * b * 0.002
+    assert np.all(free < 0.2) and np.all(free > 0.01)  # the cases test formula and cap
+    gain = np.minimum(free, cap)
     assert np.all(np.abs(Uc) > 1.0)
     np.testing.assert_allclose(dU, gain * Uc, rtol=0.02)
+
+
+def test_a_warm_start_from_a_state_without_it_restarts_the_estimator():
+    """A state trained with the option off has a large sample count and an empty
+    estimator; loaded into a controller with the option on, the estimator starts from
+    its own count (no jump from 0 in its sums): its ratio is still 1/J exactly."""
+    plant = _Inertias()
+    ref = Sinusoid(amplitude=(0.5, 0.8), frequency=(0.5, 0.7))
+    off = NSMC.recommended(plant, ref, Ts=0.002)
+    simulate(plant, off, ref, 1.0, options=SimOptions(Ts=0.002), initial_error=[0.1, 0.1])
+    on = _rate_nsmc(plant, ref).reset(0)
+    on.state_layout().load(on.state_, off.get_state())
+    assert on.get_state()["count"][0] > 400 and not np.any(on.get_state()["rate_est"])
+    r = simulate(plant, on, ref, 1.0, options=SimOptions(Ts=0.002), reset=False)
+    assert r.success
+    est = on.state_layout().views(on.state_)["rate_est"]
+    np.testing.assert_allclose(est[:, 4] / est[:, 5], 1.0 / plant.J, rtol=1e-9)
+
+
+def test_a_zero_gain_limit_is_refused_with_it():
+    with pytest.raises(ConfigError, match="nsmc.K_max"):
+        NSMC.recommended(nn1_step="sliding_rate", K_init=np.diag([400.0, 0.0]),
+                         K_min=np.diag([20.0, 0.0]), K_max=np.diag([500.0, 0.0])).reset(0)
 
 
 def test_off_by_default_its_slots_and_estimator_stay_zero():

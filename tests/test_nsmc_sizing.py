@@ -217,7 +217,9 @@ def test_any_arm_command_measures_and_writes_the_table(tmp_path):
     (["--set", "mu=-1.0"], "nsmc.mu"), (["--nn1-scale", "0"], "--nn1-scale"),
     (["--cycles", "2"], "--cycles"), (["--perturb", "nope=1"], "--perturb"),
     (["--perturb", "mu=0"], "--perturb"), (["--perturb", "mu=1,x"], "--perturb"),
-    (["--perturb", "nn1_step=1"], "--perturb"), (["--perturb", "mu"], "--perturb")])
+    (["--perturb", "nn1_step=1"], "--perturb"), (["--perturb", "mu"], "--perturb"),
+    (["--perturb", "Ts=1.1"], "--perturb"), (["--perturb", "nn1_leak=2"], "--perturb"),
+    (["--perturb", "K_init=1.5"], "nsmc.K_init")])
 def test_any_arm_refuses_bad_options(tmp_path, capsys, argv, field):
     from nsmc.cli import main
 
@@ -282,14 +284,18 @@ def test_a_config_kind_is_the_api_rule_on_every_arm(name):
 def test_a_config_arm_runs_under_its_sim_section_without_its_disturbance():
     """nsmc any-arm --config takes the config's sensors (they change the run) but not its
     disturbance or plant change; a sample time other than the arm's is refused."""
-    from nsmc.experiments.any_arm import evaluate_arm, preset_from_config, sensors_from_config
+    from nsmc.experiments.any_arm import (
+        evaluate_arm,
+        preset_from_config,
+        sim_options_from_config,
+    )
     from nsmc.sim import SimOptions
 
     root = Path(__file__).resolve().parents[1] / "examples"
-    dd = sensors_from_config(root / "dd_arm.toml")
+    dd = sim_options_from_config(root / "dd_arm.toml")
     assert dd.disturbance is None and dd.change_time is None and dd.change_plant is None
     assert (dd.Ts, dd.substeps) == (0.002, 4)
-    sens = sensors_from_config(root / "paper_arm_sensors.toml")
+    sens = sim_options_from_config(root / "paper_arm_sensors.toml")
     assert (sens.noise_q, sens.encoder_counts, sens.velocity_estimator) == (
         1e-4, 65536, "backward_difference")
     p = preset_from_config(root / "paper_arm_sensors.toml")

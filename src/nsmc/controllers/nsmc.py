@@ -56,7 +56,8 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
     commanded the sample before, by least squares over the whole run, regularised
     towards 0 (a joint learns once its own data show its inertia). It assumes the
     commanded torque is applied (no saturation) and a q' clean enough to difference.
-, W += ... - mu sigma W (``"sigma"``-modification) or
+``nn1_leak``, ``nn1_leak_rule``
+    A leak on every NN1 weight, W += ... - mu sigma W (``"sigma"``-modification) or
     - mu sigma |U_c / U_max| W (``"e"``-modification, leak only while there is an
     error signal); 0 off. With the normalised step, mu in the leak is the hidden
     layer's step, mu / (1 + |Z|^2), for both layers.
@@ -178,8 +179,10 @@ STATE_BLOCKS = ("W_z", "W_y", "G", "K", "int_h", "h_prev", "S_prev", "count",
                 "rate_est", "Z", "Y", "dy", "E")
 N_LEARNED = 9
 #: the estimator's columns per joint: the previous sample's measured q', acceleration
-#: (q'_k - q'_k-1) / Ts, the two previous torques, and the sums of d_acc d_tau, d_tau^2
-RATE_EST_COLS = 6
+#: (q'_k - q'_k-1) / Ts, the two previous torques, the sums of d_acc d_tau and d_tau^2,
+#: and the samples it has seen (its own count: a warm start from a state trained
+#: without it, whose sample count is already large, must not feed it a jump from 0)
+RATE_EST_COLS = 7
 #: its regulariser: the sums start as if 100 samples of d_tau = 1e-3 K_max,jj had shown
 #: b_j = 0, so a joint's learning gain stays ~0 until its own data outweigh that
 RATE_EST_PRIOR = 1e-4
@@ -268,13 +271,14 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
         for j in range(m):
             r = o_rate + j * RATE_EST_COLS
             acc = (dq[j] - s[r]) / Ts
-            if s[o_count] >= 3.0:
+            if s[r + 6] >= 3.0:  # an acceleration and two torques of its own before
                 da = acc - s[r + 1]
                 dt = s[r + 2] - s[r + 3]
                 s[r + 4] += da * dt
                 s[r + 5] += dt * dt
             s[r] = dq[j]
             s[r + 1] = acc
+            s[r + 6] += 1.0
     # ---- sample-rate guard: S_j crossed the whole boundary layer in one sample, the
     # signature of a sampled loop gain above 2; joint j's K and NN1 output weights shrink
     if p[NP_GUARD] != 0.0:
@@ -362,17 +366,18 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
             for j in range(m):
                 if abs(diag[d_uc + j]) < p[NP_NN1_DEAD_ZONE] * p[o_umax + j]:
                     s[o_dy + j] = 0.0
+        zz = 0.0  # |Z|^2 and |Y|^2, for the normalised and the sliding-rate steps
+        yy = 0.0
+        if p[NP_NN1_NORMALISED] != 0.0 or p[NP_NN1_RATE] != 0.0:
+            for i in range(nz):
+                zz += s[o_z + i] * s[o_z + i]
+            for i in range(nh):
+                yy += s[o_y + i] * s[o_y + i]
         if p[NP_NN1_RATE] != 0.0 and mu > 0.0:
             # per joint, scale the error signal so that the update moves U_eq_hat,k by
             # at most lam_k Ts U_c,k (first order, g' <= 1/2): lam_k = kappa x the
-            # estimated sliding rate, lam_k Ts capped; Q_k is the squared norm of the
+            # estimated sliding rate, lam_k Ts capped; q2 is the squared norm of the
             # update direction of output k (docs/any_manipulator.md)
-            zz = 0.0
-            for i in range(nz):
-                zz += s[o_z + i] * s[o_z + i]
-            yy = 0.0
-            for i in range(nh):
-                yy += s[o_y + i] * s[o_y + i]
             for k in range(m):
                 r = o_rate + k * RATE_EST_COLS
                 kk = p[o_kmax + k * m + k]
@@ -389,16 +394,12 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
                     yj = s[o_y + jh]
                     w = s[o_wy + k * nh + jh] * (1.0 - yj * yj)
                     w2 += w * w
-                q2 = yy + 0.5 * hf * zz * w2 + 1e-300
+                q2 = yy + 0.5 * hf * zz * w2
+                if q2 < 1e-12:  # no update direction (no bias, hidden outputs ~0)
+                    q2 = 1e-12
                 s[o_dy + k] *= gain / (mu * 0.25 * q2)
         mu_out = mu
         if p[NP_NN1_NORMALISED] != 0.0:  # each layer's step over 1 + |its input|^2
-            zz = 0.0
-            for i in range(nz):
-                zz += s[o_z + i] * s[o_z + i]
-            yy = 0.0
-            for i in range(nh):
-                yy += s[o_y + i] * s[o_y + i]
             mu = mu / (1.0 + zz)
             mu_out = mu_out / (1.0 + yy)
         leak = p[NP_NN1_LEAK]
@@ -760,6 +761,9 @@ class NSMC(Controller):
                 v[key] = math.nan
             if isinstance(x, bool) or not ok(v[key]):
                 raise ConfigError(f"nsmc.{key}", x, what)
+        if self.nn1_step == "sliding_rate" and np.any(np.diag(v["K_max"]) <= 0):
+            raise ConfigError("nsmc.K_max", v["K_max"].tolist(), "a diagonal > 0 with "
+                              "nn1_step = 'sliding_rate' (it scales the estimator's prior)")
         x = self.nn1_weight_max
         try:
             v["nn1_weight_max"] = float(x)

@@ -144,28 +144,45 @@ def perturbed(preset: ArmPreset, key: str, factor: float, *, cycles: int = 10,
     """The targets of :func:`evaluate_arm` with hyperparameter ``key`` of the variant
     multiplied by ``factor`` (in the controller and its twin; no divergence runs, so
     that target is not counted): whether a result holds near the rule or only at it."""
+    given = perturbed_overrides(preset, key, factor, nn1_scale, overrides)
+    d = evaluate_arm(preset, cycles=cycles, seeds=0, options=options, **given)
+    meets = {k: v for k, v in d["meets"].items() if k != "no_divergence"}
+    return {"key": key, "factor": factor, "value": np.asarray(given[key]).tolist(),
+            "success": d["success"], "meets": meets, **{k: d[k] for k in TARGETS if k in d}}
+
+
+def perturbed_overrides(preset: ArmPreset, key: str, factor: float,
+                        nn1_scale: float | None, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The variant's NSMC overrides with ``key`` at ``factor`` x its value in the
+    variant; ConfigError naming ``--perturb`` when that value is 0 or not finite (a
+    factor would change nothing) and the controller's own error when the product is
+    out of range."""
     plant, ref = preset.make_plant(), preset.make_reference()
     given = variant(plant, nn1_scale, overrides)
-    base = NSMC.recommended(plant, ref, Ts=preset.Ts, **given).get_params()[key]
-    value = factor * np.asarray(base, dtype=float)
-    d = evaluate_arm(preset, cycles=cycles, seeds=0, options=options,
-                     **{**given, key: float(value) if value.ndim == 0 else value})
-    meets = {k: v for k, v in d["meets"].items() if k != "no_divergence"}
-    return {"key": key, "factor": factor, "value": value.tolist(), "success": d["success"],
-            "meets": meets, **{k: d[k] for k in TARGETS if k in d}}
+    base = np.asarray(NSMC.recommended(plant, ref, Ts=preset.Ts, **given).get_params()[key],
+                      dtype=float)
+    if not (np.all(np.isfinite(base)) and np.any(base != 0)):
+        raise ConfigError("--perturb", f"{key}={factor:g}",
+                          f"a key whose value in the variant is finite and not 0 "
+                          f"({key} = {base.tolist()} on {preset.name})")
+    value = factor * base
+    out = {**given, key: float(value) if value.ndim == 0 else value}
+    NSMC.recommended(plant, ref, Ts=preset.Ts, **out).reset(0)  # in range?
+    return out
 
 
 def parse_perturbations(items: list[str]) -> list[tuple[str, float]]:
     """``KEY=F1,F2,...`` items as (key, factor) pairs; ConfigError naming
     ``--perturb`` unless KEY is a numeric NSMC hyperparameter and each F a finite
     factor > 0."""
-    allowed = "KEY=F1,F2,... with KEY a numeric NSMC hyperparameter and factors > 0"
+    allowed = ("KEY=F1,F2,... with KEY a numeric NSMC hyperparameter (not n_joints or Ts) "
+               "and factors > 0")
     defaults = NSMC.recommended().get_params()
     out: list[tuple[str, float]] = []
     for item in items:
         key, sep, factors = item.partition("=")
         key = key.strip()
-        numeric = key in defaults and key != "n_joints" and not isinstance(
+        numeric = key in defaults and key not in ("n_joints", "Ts") and not isinstance(
             defaults[key], bool | str) and np.asarray(defaults[key]).dtype.kind in "fi"
         try:
             fs = [float(x) for x in factors.split(",")] if sep else []
@@ -319,7 +336,7 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def sensors_from_config(path: str | Path) -> SimOptions:
+def sim_options_from_config(path: str | Path) -> SimOptions:
     """A config's [sim] options (sample time, substeps, sensors, delay, saturation)
     without its disturbance and plant change, which would move the cycles' figures."""
     from dataclasses import replace
@@ -357,7 +374,7 @@ def _main(args: argparse.Namespace) -> int:
     presets += [preset_from_config(c) for c in args.config or []]
     # a config arm runs under its [sim] section (sensors too); a standard arm under none
     sims: list[SimOptions | None] = [None] * len(names) + [
-        sensors_from_config(c) for c in args.config or []]
+        sim_options_from_config(c) for c in args.config or []]
     if args.seeds < 0:
         raise ConfigError("--seeds", args.seeds, "an integer >= 0")
     if args.cycles < SKIP + 1:
@@ -371,6 +388,8 @@ def _main(args: argparse.Namespace) -> int:
         plant = p.make_plant()
         NSMC.recommended(plant, p.make_reference(), Ts=p.Ts,
                          **variant(plant, args.nn1_scale, overrides)).reset(0)
+        for k, f in perturb:
+            perturbed_overrides(p, k, f, args.nn1_scale, overrides)
     out = Path(args.out)
     rows = []
     for p, sim in zip(presets, sims, strict=True):
