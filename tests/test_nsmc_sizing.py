@@ -284,21 +284,16 @@ def test_a_config_kind_is_the_api_rule_on_every_arm(name):
 def test_a_config_arm_runs_under_its_sim_section_without_its_disturbance():
     """nsmc any-arm --config takes the config's sensors (they change the run) but not its
     disturbance or plant change; a sample time other than the arm's is refused."""
-    from nsmc.experiments.any_arm import (
-        evaluate_arm,
-        preset_from_config,
-        sim_options_from_config,
-    )
+    from nsmc.experiments.any_arm import config_arm, evaluate_arm
     from nsmc.sim import SimOptions
 
     root = Path(__file__).resolve().parents[1] / "examples"
-    dd = sim_options_from_config(root / "dd_arm.toml")
+    _, dd = config_arm(root / "dd_arm.toml")
     assert dd.disturbance is None and dd.change_time is None and dd.change_plant is None
     assert (dd.Ts, dd.substeps) == (0.002, 4)
-    sens = sim_options_from_config(root / "paper_arm_sensors.toml")
+    p, sens = config_arm(root / "paper_arm_sensors.toml")
     assert (sens.noise_q, sens.encoder_counts, sens.velocity_estimator) == (
         1e-4, 65536, "backward_difference")
-    p = preset_from_config(root / "paper_arm_sensors.toml")
     clean = evaluate_arm(p, cycles=4, seeds=0)
     noisy = evaluate_arm(p, cycles=4, seeds=0, options=sens)
     assert clean["success"] and noisy["success"]

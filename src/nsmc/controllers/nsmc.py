@@ -48,9 +48,9 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
     U_eq_hat,j by at most lam_j Ts U_c,j, with lam_j = ``nn1_rate_gain`` x the sliding
     loop's rate h'(0) G_v,jj K_jj b_j and lam_j Ts <= ``nn1_rate_cap`` (0.05: with noisy
     encoders a cap of 0.15 lets the learning loop run away, 0.1 and 0.05 do not;
-    docs/any_manipulator.md). NN1's learning
-    is a loop around the sliding loop; linearised, the two ring unless the learning
-    gain stays below the sliding rate, which depends on the joint's inertia. b_j, about
+    docs/any_manipulator.md). NN1's learning is a loop around the sliding loop;
+    linearised, the two ring unless the learning gain stays below the sliding rate,
+    which depends on the joint's inertia. b_j, about
     (M^-1)_jj, is estimated online without a model: the change of the acceleration
     measured over one sample, (q'_k - q'_k-1) / Ts, against the change of the torque
     commanded the sample before, by least squares over the whole run, regularised

@@ -336,21 +336,15 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def sim_options_from_config(path: str | Path) -> SimOptions:
-    """A config's [sim] options (sample time, substeps, sensors, delay, saturation)
-    without its disturbance and plant change, which would move the cycles' figures."""
+def config_arm(path: str | Path) -> tuple[ArmPreset, SimOptions]:
+    """An arm from a config file, and the options to simulate it under.
+
+    The arm: its plant (a new one each call), its reference (periodic: the cycles are
+    its periods), sim.Ts and sim.substeps. The options: its [sim] section (sensors,
+    delay, saturation) without the disturbance and plant change, which would move the
+    cycles' figures. Its controller, run and other sections are not used."""
     from dataclasses import replace
 
-    from .config import load_config
-
-    return replace(load_config(path).options, disturbance=None, change_time=None,
-                   change_plant=None)
-
-
-def preset_from_config(path: str | Path) -> ArmPreset:
-    """An arm from a config file: its plant, its reference (periodic: the cycles are its
-    periods), its sim.Ts and sim.substeps; its controller, run and other sections are
-    not used."""
     from .config import load_config
 
     sc = load_config(path)
@@ -358,11 +352,18 @@ def preset_from_config(path: str | Path) -> ArmPreset:
     if not (isinstance(period, int | float) and math.isfinite(period) and period > 0):
         raise ConfigError("reference", sc.config.get("reference"),
                           "a periodic reference (its cycles are what any-arm measures)")
-    return ArmPreset(name=Path(path).stem, title=f"config {path}", source=f"config {path}",
-                     Ts=float(sc.options.Ts), period=float(period),
-                     substeps=int(sc.options.substeps),
-                     make_plant=lambda: load_config(path).plant,  # a new plant each call
-                     make_reference=lambda: sc.reference)  # references are immutable
+    preset = ArmPreset(name=Path(path).stem, title=f"config {path}",
+                       source=f"config {path}", Ts=float(sc.options.Ts),
+                       period=float(period), substeps=int(sc.options.substeps),
+                       make_plant=lambda: load_config(path).plant,
+                       make_reference=lambda: sc.reference)  # references are immutable
+    return preset, replace(sc.options, disturbance=None, change_time=None,
+                           change_plant=None)
+
+
+def preset_from_config(path: str | Path) -> ArmPreset:
+    """The arm of :func:`config_arm` alone."""
+    return config_arm(path)[0]
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -371,10 +372,12 @@ def _main(args: argparse.Namespace) -> int:
     else:
         names = [s for s in args.arms.split(",") if s]
     presets = [arm(n) for n in names]  # ConfigError names an unknown arm
-    presets += [preset_from_config(c) for c in args.config or []]
     # a config arm runs under its [sim] section (sensors too); a standard arm under none
-    sims: list[SimOptions | None] = [None] * len(names) + [
-        sim_options_from_config(c) for c in args.config or []]
+    sims: list[SimOptions | None] = [None] * len(names)
+    for c in args.config or []:
+        preset, options = config_arm(c)
+        presets.append(preset)
+        sims.append(options)
     if args.seeds < 0:
         raise ConfigError("--seeds", args.seeds, "an integer >= 0")
     if args.cycles < SKIP + 1:
@@ -422,13 +425,18 @@ def _main(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_arm_arguments(p: argparse.ArgumentParser) -> None:
+    """--arms and --cycles, as nsmc any-arm and nsmc any-arm-study read them."""
+    p.add_argument("--arms", default=None, help="comma-separated arm names (default: all)")
+    p.add_argument("--cycles", type=int, default=10, help="reference cycles per run "
+                   "(default %(default)s)")
+
+
 def register(sub: Any) -> None:
     p = sub.add_parser("any-arm", help="the recommended NSMC on every standard arm against "
                        "its model-free twin", description=__doc__,
                        formatter_class=HelpFormatter)
-    p.add_argument("--arms", default=None, help="comma-separated arm names (default: all)")
-    p.add_argument("--cycles", type=int, default=10, help="reference cycles per run "
-                   "(default %(default)s)")
+    add_arm_arguments(p)
     p.add_argument("--seeds", type=int, default=10, help="runs for the divergence check "
                    "(default %(default)s)")
     p.add_argument("--out", default="results/any_arm", help="output folder "

@@ -34,7 +34,7 @@ from ..controllers.nsmc import recommended_sizing
 from ..errors import ConfigError
 from ..io import atomic_write_text, finished_json, output_folder, write_json
 from ..plants.arms import arm, arms
-from .any_arm import SKIP, TARGETS, evaluate_arm, variant
+from .any_arm import SKIP, TARGETS, add_arm_arguments, evaluate_arm, variant
 from .sweep import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
 
 #: the rule's choices crossed (the rule itself: 0.5, 0.2, plain, printed, True, 1.0)
@@ -172,9 +172,7 @@ def register(sub: Any) -> None:
     p = sub.add_parser("any-arm-study", help="the any-arm targets for a grid of variants "
                        "of the recommended rule, on Dask", description=__doc__,
                        formatter_class=HelpFormatter)
-    p.add_argument("--arms", default=None, help="comma-separated arm names (default: all)")
-    p.add_argument("--cycles", type=int, default=10, help="reference cycles per run "
-                   "(default %(default)s)")
+    add_arm_arguments(p)
     p.add_argument("--quick", action="store_true", help="a 2-point grid (NN1 scale 0.5, "
                    "1.0) instead of the full one")
     p.add_argument("--out", metavar="DIR", default="results/any_arm_study",
