@@ -66,6 +66,13 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
     the error signal); 0 off.
 ``nn1_weight_max``
     Every NN1 weight is projected onto [-w, w] after each update; inf off.
+``nn1_hidden``
+    ``"shared"`` (faithful: every output reads all 4n hidden units (23)) or
+    ``"per_joint"``: the hidden units are split into m groups of 8, and output j reads
+    only group j (and the bias unit), so a hidden unit learns from one joint's error
+    signal. Every group still sees the whole Z. On a shared layer a heavy joint's
+    learning moves the hidden units a light joint's output reads; its error signal is
+    then the light joint's disturbance (UR5's wrist 3, docs/any_manipulator.md).
 ``nn1_inputs``
     ``"desired_and_state"`` (faithful: Z = [X_d; X] (22)) or ``"desired"`` (the X
     inputs held at zero, as in Kawato's feedback-error learning: NN1 is then a learned
@@ -116,6 +123,7 @@ NN1_DERIVATIVES = ("printed", "exact")
 NN1_STEPS = ("plain", "normalised", "sliding_rate")
 NN1_LEAK_RULES = ("sigma", "e")
 NN1_INPUTS = ("desired_and_state", "desired")
+NN1_HIDDEN = ("shared", "per_joint")
 
 
 # --------------------------------------------------------------------------------------
@@ -154,7 +162,11 @@ NP_GUARD_LEVEL = 28  # |S_j| a jump must exceed on both sides
 # kappa x the sliding loop's rate h'(0) G_v,jj K_jj b_j, b_j ~ (M^-1)_jj estimated online
 NP_NN1_RATE = 29  # kappa; 0 off
 NP_NN1_RATE_CAP = 30  # the learning gain per sample is at most this
+# nn1_hidden = "per_joint": output j reads only its own HIDDEN_PER_JOINT hidden units
+NP_NN1_PER_JOINT = 31  # 1: per-joint hidden groups; 0 shared (as printed)
 NP_HEADER = 32
+#: hidden units per joint: NN1 has 4n = 8m hidden units (22), split evenly by joint
+HIDDEN_PER_JOINT = 8
 
 
 @kernel(inline=True)
@@ -338,11 +350,17 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
                 a += s[o_wz + j * nz + i] * s[o_z + i]
             s[o_y + j] = shifted_sigmoid(a)
         s[o_y + 4 * n] = p[NP_BIAS]
+    grouped = p[NP_NN1_PER_JOINT] != 0.0
     for j in range(m):
         if use_nn1:
             a = 0.0
-            for i in range(nh):
-                a += s[o_wy + j * nh + i] * s[o_y + i]
+            if grouped:  # its own hidden units, then the bias unit
+                for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
+                    a += s[o_wy + j * nh + i] * s[o_y + i]
+                a += s[o_wy + j * nh + 4 * n] * s[o_y + 4 * n]
+            else:
+                for i in range(nh):
+                    a += s[o_wy + j * nh + i] * s[o_y + i]
             g = shifted_sigmoid(a)
             diag[d_ueq + j] = p[o_umax + j] * g
             # dy_j = (U_c,j / U_max,j) g'(Unet_j),  g' = (1 - g^2)/2   (27)-(28)
@@ -390,11 +408,18 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
                 if gain > p[NP_NN1_RATE_CAP]:
                     gain = p[NP_NN1_RATE_CAP]
                 w2 = 0.0
-                for jh in range(4 * n):
+                yk = yy
+                h0, h1 = 0, 4 * n
+                if grouped:  # output k's update direction spans its own units only
+                    h0, h1 = k * HIDDEN_PER_JOINT, (k + 1) * HIDDEN_PER_JOINT
+                    yk = s[o_y + 4 * n] * s[o_y + 4 * n]
+                    for jh in range(h0, h1):
+                        yk += s[o_y + jh] * s[o_y + jh]
+                for jh in range(h0, h1):
                     yj = s[o_y + jh]
                     w = s[o_wy + k * nh + jh] * (1.0 - yj * yj)
                     w2 += w * w
-                q2 = yy + 0.5 * hf * zz * w2
+                q2 = yk + 0.5 * hf * zz * w2
                 if q2 < 1e-12:  # no update direction (no bias, hidden outputs ~0)
                     q2 = 1e-12
                 s[o_dy + k] *= gain / (mu * 0.25 * q2)
@@ -413,8 +438,12 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
             leak = mu * leak
         for jh in range(4 * n):
             back = 0.0
-            for k in range(m):
-                back += s[o_dy + k] * s[o_wy + k * nh + jh]
+            if grouped:  # a hidden unit answers to its own joint's output only
+                k = jh // HIDDEN_PER_JOINT
+                back = s[o_dy + k] * s[o_wy + k * nh + jh]
+            else:
+                for k in range(m):
+                    back += s[o_dy + k] * s[o_wy + k * nh + jh]
             yj = s[o_y + jh]
             dz = back * (1.0 - yj * yj) * hf
             if leak != 0.0:
@@ -425,7 +454,19 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
                 for i in range(nz):
                     s[o_wz + jh * nz + i] += mu * dz * s[o_z + i]
         for j in range(m):
-            if leak != 0.0:
+            if grouped:  # its own units and the bias unit; the others' weights stay 0
+                mj = mu_out
+                if p[NP_NN1_NORMALISED] != 0.0:  # over 1 + |its own input|^2
+                    yj2 = s[o_y + 4 * n] * s[o_y + 4 * n]
+                    for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
+                        yj2 += s[o_y + i] * s[o_y + i]
+                    mj = p[NP_MU] / (1.0 + yj2)
+                for i in range(nh):
+                    if i < 4 * n and i // HIDDEN_PER_JOINT != j:
+                        continue
+                    w = s[o_wy + j * nh + i]
+                    s[o_wy + j * nh + i] = w + mj * s[o_dy + j] * s[o_y + i] - leak * w
+            elif leak != 0.0:
                 for i in range(nh):
                     w = s[o_wy + j * nh + i]
                     s[o_wy + j * nh + i] = w + mu_out * s[o_dy + j] * s[o_y + i] - leak * w
@@ -540,7 +581,8 @@ class NSMC(Controller):
     weight_init : float
         NN1 weights start uniform in [-weight_init, weight_init] from the seed.
     nn1_step, nn1_leak, nn1_leak_rule, nn1_dead_zone, nn1_weight_max, nn1_inputs,
-    nn1_rate_gain, nn1_rate_cap : see module docstring (NN1 stabilisers; off by default).
+    nn1_rate_gain, nn1_rate_cap, nn1_hidden : see module docstring (NN1 stabilisers; off
+        by default).
     gain_backoff, gain_backoff_floor : see module docstring (the sample-rate guard; off
         by default).
     """
@@ -582,6 +624,7 @@ class NSMC(Controller):
     gain_backoff_level: float
     nn1_rate_gain: float
     nn1_rate_cap: float
+    nn1_hidden: str
 
     def __init__(
         self, *, n_joints: int = 2, Ts: float = PAPER_TS, mu: float = PAPER_MU,
@@ -599,7 +642,7 @@ class NSMC(Controller):
         nn1_weight_max: float = math.inf, nn1_inputs: str = "desired_and_state",
         gain_backoff: float = 0.0, gain_backoff_floor: float = 1e-3,
         gain_backoff_level: float = 2.0, nn1_rate_gain: float = 0.7,
-        nn1_rate_cap: float = 0.05,
+        nn1_rate_cap: float = 0.05, nn1_hidden: str = "shared",
     ) -> None:
         self._store(
             n_joints=n_joints, Ts=Ts, mu=mu, gammas=gammas, G_init=G_init, G_min=G_min,
@@ -614,7 +657,7 @@ class NSMC(Controller):
             nn1_dead_zone=nn1_dead_zone, nn1_weight_max=nn1_weight_max,
             nn1_inputs=nn1_inputs, gain_backoff=gain_backoff,
             gain_backoff_floor=gain_backoff_floor, gain_backoff_level=gain_backoff_level,
-            nn1_rate_gain=nn1_rate_gain, nn1_rate_cap=nn1_rate_cap,
+            nn1_rate_gain=nn1_rate_gain, nn1_rate_cap=nn1_rate_cap, nn1_hidden=nn1_hidden,
         )
 
     # --- presets ---------------------------------------------------------------------
@@ -720,7 +763,8 @@ class NSMC(Controller):
                               "velocity coefficients G[j, m+j] > 0 (S_j must contain e_j')")
         for name, allowed in (("nn2_increments", NN2_INCREMENTS), ("integral", INTEGRALS),
                               ("nn1_derivative", NN1_DERIVATIVES), ("nn1_step", NN1_STEPS),
-                              ("nn1_leak_rule", NN1_LEAK_RULES), ("nn1_inputs", NN1_INPUTS)):
+                              ("nn1_leak_rule", NN1_LEAK_RULES), ("nn1_inputs", NN1_INPUTS),
+                              ("nn1_hidden", NN1_HIDDEN)):
             x = getattr(self, name)
             if not (isinstance(x, str) and x in allowed):
                 raise ConfigError(f"nsmc.{name}", x, f"one of {allowed}")
@@ -810,6 +854,7 @@ class NSMC(Controller):
         rate = self.nn1_step == "sliding_rate"
         p[NP_NN1_RATE] = v["nn1_rate_gain"] if rate else 0.0
         p[NP_NN1_RATE_CAP] = v["nn1_rate_cap"] if rate else 0.0
+        p[NP_NN1_PER_JOINT] = float(self.nn1_hidden == "per_joint")
         p[o_umax:o_umax + m] = v["U_max"]
         p[o_zmax:o_zmax + 2 * n] = v["input_max"]
         p[o_gmin:o_gmin + m * n] = v["G_min"].ravel()
@@ -827,6 +872,9 @@ class NSMC(Controller):
         # drawn in this order from the seed: W_z, then W_y
         views["W_z"][...] = rng.uniform(-a, a, views["W_z"].size).reshape(views["W_z"].shape)
         views["W_y"][...] = rng.uniform(-a, a, views["W_y"].size).reshape(views["W_y"].shape)
+        if self.nn1_hidden == "per_joint":  # output j keeps its own units and the bias
+            owner = np.arange(4 * n) // HIDDEN_PER_JOINT
+            views["W_y"][:, :4 * n][owner[None, :] != np.arange(m)[:, None]] = 0.0
         views["G"][...] = v["G_init"]
         views["K"][...] = v["K_init"]
         return p, s

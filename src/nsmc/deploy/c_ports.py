@@ -89,7 +89,8 @@ NSMC_SLOTS = ("NP_M", "NP_MU", "NP_G1", "NP_G2", "NP_G3", "NP_G4", "NP_SB", "NP_
               "NP_STOP_ERR", "NP_TS", "NP_LEARN_NN1", "NP_USE_NN1", "NP_ADAPT_NN2",
               "NP_BL_RULE", "NP_NN1_OUT_FACTOR", "NP_NN1_NORMALISED", "NP_NN1_LEAK",
               "NP_NN1_EMOD", "NP_NN1_DEAD_ZONE", "NP_NN1_WEIGHT_MAX", "NP_GUARD",
-              "NP_GUARD_FLOOR", "NP_GUARD_LEVEL", "NP_NN1_RATE", "NP_NN1_RATE_CAP")
+              "NP_GUARD_FLOOR", "NP_GUARD_LEVEL", "NP_NN1_RATE", "NP_NN1_RATE_CAP",
+              "NP_NN1_PER_JOINT")
 NSMC_P_OFFSETS = ("UMAX", "ZMAX", "GMIN", "GMAX", "KMIN", "KMAX", "GMASK", "KMASK", "END")
 NSMC_S_OFFSETS = ("WZ", "WY", "G", "K", "INT", "HPREV", "SPREV", "COUNT", "RATE", "Z", "Y",
                   "DY", "E", "END")
@@ -121,6 +122,9 @@ def _nsmc(c: Any, p: np.ndarray, s: np.ndarray) -> Constants:
     if nsmc.RATE_EST_PRIOR != 1e-4:  # the C port's literal
         raise ConfigError("nsmc.RATE_EST_PRIOR", nsmc.RATE_EST_PRIOR,
                           "1e-4, the value the C port implements")
+    if nsmc.HIDDEN_PER_JOINT != 8:  # the C port's literal
+        raise ConfigError("nsmc.HIDDEN_PER_JOINT", nsmc.HIDDEN_PER_JOINT,
+                          "8, the value the C port implements")
     out = {k: slots[k] for k in NSMC_SLOTS}
     out["RATE_EST_COLS"] = int(nsmc.RATE_EST_COLS)
     po = _named("O_", NSMC_P_OFFSETS, _call(nsmc.nsmc_p_offsets, m))
