@@ -164,7 +164,7 @@ NP_NN1_RATE = 29  # kappa; 0 off
 NP_NN1_RATE_CAP = 30  # the learning gain per sample is at most this
 # nn1_hidden = "per_joint": output j reads only its own HIDDEN_PER_JOINT hidden units
 NP_NN1_PER_JOINT = 31  # 1: per-joint hidden groups; 0 shared (as printed)
-NP_HEADER = 32
+NP_HEADER = 40  # slots 32-39 spare, zero
 #: hidden units per joint: NN1 has 4n = 8m hidden units (22), split evenly by joint
 HIDDEN_PER_JOINT = 8
 
