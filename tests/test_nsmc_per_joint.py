@@ -93,10 +93,12 @@ def test_per_joint_learns_the_paper_arm():
     assert np.all(rms[0] < 0.25 * rms[1]), rms
 
 
-def test_default_is_shared_and_bad_values_are_refused():
-    p, _ = NSMC.recommended()._build(0)
+def test_shared_as_printed_per_joint_recommended_and_bad_values_are_refused():
+    p, _ = NSMC()._build(0)
     assert p[NP_NN1_PER_JOINT] == 0.0
-    p, _ = NSMC.recommended(nn1_hidden="per_joint")._build(0)
+    p, _ = NSMC.paper()._build(0)
+    assert p[NP_NN1_PER_JOINT] == 0.0
+    p, _ = NSMC.recommended()._build(0)
     assert p[NP_NN1_PER_JOINT] == 1.0
     with pytest.raises(ConfigError, match="nsmc.nn1_hidden"):
         NSMC(nn1_hidden="blocks").reset(0)

@@ -12,6 +12,7 @@ import pytest
 
 from nsmc.controllers import NSMC
 from nsmc.controllers.nsmc import (
+    HIDDEN_PER_JOINT,
     INPUT_MAX_FLOOR,
     K_FRACTION,
     NN1_SCALE_FRACTION,
@@ -149,10 +150,11 @@ def test_each_stabiliser_changes_the_learning(kw):
 
 def test_weight_projection_bounds_every_weight():
     free, r_free = _run()
-    assert np.abs(free.get_state()["W_y"]).max() > 0.015  # beyond the bound below
-    c, r = _run(nn1_weight_max=0.015)
+    # weights start within +-0.01; free, W_y passes the bound below within 1 s (0.0126)
+    assert np.abs(free.get_state()["W_y"]).max() > 0.011
+    c, r = _run(nn1_weight_max=0.011)
     s = c.get_state()
-    assert max(np.abs(s["W_z"]).max(), np.abs(s["W_y"]).max()) <= 0.015
+    assert max(np.abs(s["W_z"]).max(), np.abs(s["W_y"]).max()) <= 0.011
     assert not np.array_equal(r.u, r_free.u)  # the projection acted on the way
 
 
@@ -165,9 +167,13 @@ def test_full_dead_zone_freezes_nn1():
         np.testing.assert_array_equal(w1[k], v, err_msg=k)
 
 
-def test_normalised_step_size_of_the_output_layer():
-    """One step by hand: the output layer's update is mu / (1 + |Y|^2) dy Y."""
-    c = NSMC.recommended(ARM, REF, nn1_step="normalised", adapt_nn2=False).reset(0)
+@pytest.mark.parametrize("hidden", ["shared", "per_joint"])
+def test_normalised_step_size_of_the_output_layer(hidden):
+    """One step by hand: the output layer's update is mu / (1 + |Y|^2) dy Y; with
+    per-joint groups, output j's is mu / (1 + |Y_j|^2) dy_j Y_j over its own units and
+    the bias unit (Y_j), and 0 on the others'."""
+    c = NSMC.recommended(ARM, REF, nn1_step="normalised", adapt_nn2=False,
+                         nn1_hidden=hidden).reset(0)
     q = np.array([0.05, -0.02])
     dq = np.array([0.1, 0.0])
     qd, dqd = np.zeros(2), np.zeros(2)
@@ -178,9 +184,16 @@ def test_normalised_step_size_of_the_output_layer():
         s[name] = c.state_[o:o + int(np.prod(shp))].reshape(shp).copy()
         o += int(np.prod(shp))
     Y, dy = s["Y"], s["dy"]
-    mu = c.get_params()["mu"] / (1.0 + Y @ Y)
-    np.testing.assert_allclose(s["W_y"] - before, mu * np.outer(dy, Y), rtol=1e-12,
-                               atol=1e-18)
+    if hidden == "shared":
+        expected = c.get_params()["mu"] / (1.0 + Y @ Y) * np.outer(dy, Y)
+    else:
+        own = np.arange(Y.size - 1) // HIDDEN_PER_JOINT
+        expected = np.zeros((2, Y.size))
+        for j in range(2):
+            Yj = np.where(np.append(own == j, True), Y, 0.0)  # its units and the bias
+            expected[j] = c.get_params()["mu"] / (1.0 + Yj @ Yj) * dy[j] * Yj
+    assert np.all(dy != 0.0)
+    np.testing.assert_allclose(s["W_y"] - before, expected, rtol=1e-12, atol=1e-18)
 
 
 @pytest.mark.parametrize("key, value, field", [

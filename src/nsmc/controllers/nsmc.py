@@ -917,14 +917,22 @@ RECOMMENDED_READINGS: dict[str, Any] = {
     # unchanged), saves the UR10's wrist, and in nsmc suite changes only the 5 ms cells
     # (docs/any_manipulator.md, docs/suite.md).
     "gain_backoff": 0.5,
+    # NN1's hidden layer split by joint (8 units each): on a shared layer the heavy
+    # joints' learning moves the units a light joint's output reads (UR5's wrist 3 at
+    # 0.67x its twin). With the scale below it is the first form that meets the any-arm
+    # targets on the five arms #11 names (20 of 20; shared: 16); measured beside the
+    # shared layer in docs/any_manipulator.md ("NN1's hidden layer").
+    "nn1_hidden": "per_joint",
 }
 #: K_init = K_FRACTION x tau_max (the paper's base joint: 400 / 500 N m)
 K_FRACTION = 0.8
 #: NN1's output scale U_max = NN1_SCALE_FRACTION x tau_max. The scale must cover the
-#: equivalent control (a vertical arm's gravity torque reaches ~0.4 tau_max of its
-#: elbow) and small enough that NN1 works in its sigmoid's linear range; the measured
-#: comparison of 0.2, 0.3, 0.5 and 1 on five arms is in docs/any_manipulator.md.
-NN1_SCALE_FRACTION = 0.5
+#: equivalent control with room to spare (on the Lewis vertical arm gravity needs ~0.5
+#: tau_max: at a scale of 0.5 NN1's output sigmoid saturates and bursts) and stay small
+#: enough that NN1 works in its sigmoid's linear range. With per-joint hidden groups,
+#: 0.5 / 0.6 / 0.75 / 1 met 18 / 17 / 20 / 18 of the 20 targets on the five arms
+#: (docs/any_manipulator.md).
+NN1_SCALE_FRACTION = 0.75
 #: floors of the normalising maxima, for a joint the reference holds still (rad, rad/s)
 INPUT_MAX_FLOOR = (0.1, 0.1)
 #: the published arm's torque limits, which the published gains are fractions of
@@ -992,7 +1000,7 @@ def recommended_sizing(plant: Any, reference: Any = None,
 
     The same rule on every arm, from what a user knows: the torque limits tau_max (K by
     the paper's 2-DOF rule with K_init = 0.8 tau_max; NN1's output scale U_max =
-    0.5 tau_max), the reference's maxima per joint (Z normalised by max |q_d| and
+    0.75 tau_max), the reference's maxima per joint (Z normalised by max |q_d| and
     max |q_d'|, floored at 0.1; the published-style (pi, 5) without a reference) and
     the readings of :data:`RECOMMENDED_READINGS`. Infinite torque limits: a
     ConfigError naming the controller keys to give instead.

@@ -39,6 +39,7 @@ GRID: dict[str, tuple[Any, ...]] = {
     "integral_reset": (False, True),
     "mu": (0.2, 0.5),
     "stabiliser": ("none", "normalised", "sigma", "projection"),
+    "nn1_hidden": ("per_joint", "shared"),
 }
 #: what each stabiliser name sets
 STABILISERS: dict[str, dict[str, Any]] = {

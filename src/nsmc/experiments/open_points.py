@@ -57,7 +57,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "rate_nn1_mu0.2": ("rate_nn1 with mu = 0.2 (the recommended preset of release 1)",
                        {**RATE, **NN1, "mu": 0.2}),
     "recommended": ("NSMC.recommended(): the sizing rule (K 0.8 tau_max, NN1 scale "
-                    "0.5 tau_max, Z by the reference's maxima, rate, biases, mu = 0.2)",
+                    "0.75 tau_max, per-joint hidden groups, Z by the reference's maxima, rate, "
+                    "biases, mu = 0.2)",
                     REC),
     "recommended_mu1": ("recommended with mu = 1", {**REC, "mu": 1.0}),
     # NN1 stabilisers beside the recommended preset (NSMC module docstring)
