@@ -37,7 +37,7 @@ from ..plants.arms import arm, arms
 from .any_arm import SKIP, TARGETS, add_arm_arguments, evaluate_arm, variant
 from .sweep import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
 
-#: the rule's choices crossed (the rule itself: 0.5, 0.2, plain, printed, True, 1.0)
+#: the rule's choices crossed (the rule itself: 0.75, 0.2, plain, printed, True, 1.0)
 GRID: dict[str, tuple[Any, ...]] = {
     "nn1_scale": (0.5, 0.75, 1.0),
     "mu": (0.1, 0.2, 0.5),
