@@ -56,6 +56,18 @@ def test_study_runs_each_pair_resumes_and_ranks(tmp_path):
     assert [r["met"] for r in again["points"]] == [r["met"] for r in res["points"]]
 
 
+def test_point_files_are_keyed_by_the_rule(monkeypatch):
+    """A study resumed after the recommended rule changed runs its points again."""
+    from nsmc.controllers import nsmc as rule
+
+    point = {"nn1_scale": 0.5}
+    base = study.point_id(point, "paper", 10)
+    assert study.point_id(point, "paper", 10) == base
+    assert study.point_id(point, "paper", 11) != base
+    monkeypatch.setitem(rule.RECOMMENDED_READINGS, "nn1_hidden", "shared")
+    assert study.point_id(point, "paper", 10) != base
+
+
 @pytest.mark.parametrize("kw, field", [
     ({"arm_names": ["nope"]}, "arm"), ({"cycles": 3}, "--cycles"),
     ({"scheduler": "nope"}, "--scheduler"),

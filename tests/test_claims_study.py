@@ -18,7 +18,23 @@ def test_points_cross_the_grid_and_map_stabilisers():
     pts = cs.points({"mu": (0.2, 0.5), "stabiliser": ("none", "sigma")})
     assert len(pts) == 4
     assert {"mu": 0.5, "nn1_leak": 1e-4} in [p["overrides"] for p in pts]
-    assert len({cs.point_id(p["point"]) for p in pts}) == 4
+    assert len({cs.point_id(p["point"], 40.0) for p in pts}) == 4
+
+
+def test_point_files_are_keyed_by_duration_and_rule(monkeypatch):
+    """A study resumed at another duration, or after the recommended rule changed, must
+    not reuse the old figures."""
+    from nsmc.controllers import nsmc as rule
+
+    point = {"mu": 0.2}
+    base = cs.point_id(point, 40.0)
+    assert cs.point_id(point, 40.0) == base
+    assert cs.point_id(point, 100.0) != base
+    monkeypatch.setattr(rule, "NN1_SCALE_FRACTION", rule.NN1_SCALE_FRACTION + 0.25)
+    assert cs.point_id(point, 40.0) != base
+    monkeypatch.undo()
+    monkeypatch.setitem(rule.RECOMMENDED_READINGS, "mu", 0.3)
+    assert cs.point_id(point, 40.0) != base
 
 
 def test_study_measures_the_claims_as_the_paper_preset_does(tmp_path):

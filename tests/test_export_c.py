@@ -161,8 +161,10 @@ NSMC_OPTIONS = {
     # the estimator and the per-joint step; the elbow's gain per sample (~0.65) meets
     # the cap 0.1, the base joint's (~0.06) does not
     "sliding_rate": dict(nn1_step="sliding_rate", nn1_rate_cap=0.1),
-    # per-joint hidden groups, with each step that reads them (plain, normalised with a
-    # leak, sliding-rate)
+    # the recommended form reads per-joint hidden groups; the shared layer with it, and
+    # the groups with each other step that reads them (normalised with a leak,
+    # sliding-rate)
+    "shared": dict(nn1_hidden="shared"),
     "per_joint": dict(nn1_hidden="per_joint"),
     "per_joint_normalised": dict(nn1_hidden="per_joint", nn1_step="normalised",
                                  nn1_leak=0.02),

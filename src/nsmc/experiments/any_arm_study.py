@@ -35,7 +35,13 @@ from ..errors import ConfigError
 from ..io import atomic_write_text, finished_json, output_folder, write_json
 from ..plants.arms import arm, arms
 from .any_arm import SKIP, TARGETS, add_arm_arguments, evaluate_arm, variant
-from .sweep import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
+from .sweep import (
+    add_scheduler_arguments,
+    check_scheduler,
+    compute_tasks,
+    recommended_rule,
+    study_points,
+)
 
 #: the rule's choices crossed (the rule itself: 0.75, 0.2, plain, printed, True, 1.0)
 GRID: dict[str, tuple[Any, ...]] = {
@@ -59,7 +65,9 @@ def points(grid: dict[str, tuple[Any, ...]] = GRID) -> list[dict[str, Any]]:
 
 
 def point_id(point: dict[str, Any], arm_name: str, cycles: int) -> str:
-    key = json.dumps({"point": point, "arm": arm_name, "cycles": cycles}, sort_keys=True)
+    """A point file's name: the point, the arm, the cycles and the rule it varies."""
+    key = json.dumps({"point": point, "arm": arm_name, "cycles": cycles,
+                      "rule": recommended_rule()}, sort_keys=True)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 

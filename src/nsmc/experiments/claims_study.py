@@ -30,7 +30,13 @@ from ..controllers import NSMC, Controller
 from ..errors import ConfigError
 from ..io import atomic_write_text, finished_json, output_folder, write_json
 from .paper import PaperScenario, controller_metrics, evaluate_claims
-from .sweep import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
+from .sweep import (
+    add_scheduler_arguments,
+    check_scheduler,
+    compute_tasks,
+    recommended_rule,
+    study_points,
+)
 
 #: the readings and stabilisers crossed, each a hyperparameter of NSMC and its values
 GRID: dict[str, tuple[Any, ...]] = {
@@ -75,8 +81,11 @@ def points(grid: dict[str, tuple[Any, ...]] = GRID) -> list[dict[str, Any]]:
     return out
 
 
-def point_id(point: dict[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(point, sort_keys=True).encode()).hexdigest()[:16]
+def point_id(point: dict[str, Any], duration: float) -> str:
+    """A point file's name: the reading, the duration and the rule it varies."""
+    key = json.dumps({"point": point, "duration": duration, "rule": recommended_rule()},
+                     sort_keys=True)
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
 def run_point(point: dict[str, Any], overrides: dict[str, Any], duration: float,
@@ -116,7 +125,7 @@ def run_study(out_dir: str | Path, *, duration: float = 40.0, scheduler: str = "
     with study_points(out, "claims-study", scheduler, workers) as client:
         todo = []
         for p in pts:
-            p["id"] = point_id(p["point"])
+            p["id"] = point_id(p["point"], duration)
             p["file"] = out / "points" / f"{p['id']}.json"
             if not finished_json(p["file"], "holds"):
                 todo.append(p)

@@ -205,6 +205,20 @@ def folder_lock(out: Path, what: str = "sweep") -> Iterator[None]:
         os.close(fd)
 
 
+def recommended_rule() -> dict[str, Any]:
+    """What the recommended NSMC's sizing rule is built from: a study of variants of it
+    keys its point files by this too, so that a study resumed after the rule changed
+    runs again instead of reusing figures of the old rule."""
+    from .. import __version__
+    from ..controllers import nsmc as rule
+
+    return to_jsonable({"readings": rule.RECOMMENDED_READINGS,
+                        "K_fraction": rule.K_FRACTION,
+                        "nn1_scale_fraction": rule.NN1_SCALE_FRACTION,
+                        "input_max_floor": rule.INPUT_MAX_FLOOR,
+                        "nsmc_version": __version__})
+
+
 @contextlib.contextmanager
 def study_points(out: Path, what: str, scheduler: str, workers: int | None
                  ) -> Iterator[Any]:
