@@ -34,6 +34,10 @@ def controller_cases():
         "nsmc_rate": lambda: NSMC.paper(nn2_increments="rate"),
         "nsmc_3_joints": lambda: NSMC.for_joints(3, U_max=[300.0, 150.0, 50.0],
                                                  nn2_increments="rate"),
+        # per-joint hidden groups off the kernel's literal two-joint path
+        "nsmc_3_joints_per_joint": lambda: NSMC.for_joints(
+            3, U_max=[300.0, 150.0, 50.0], nn2_increments="rate", nn1_bias=True,
+            nn1_hidden="per_joint"),
         "smc_sign": lambda: SMC(nominal=arm, switching="sign"),
         "smc_sat": lambda: SMC(nominal=arm, switching="sat"),
         "computed_torque_mismatch": lambda: ComputedTorque(nominal=arm.scaled(0.9)),

@@ -153,7 +153,8 @@ NSMC_OPTIONS = {
     "sigma_leak": dict(nn1_leak=0.02),
     "e_leak": dict(nn1_leak=0.02, nn1_leak_rule="e"),
     "dead_zone": dict(nn1_dead_zone=0.01),
-    "weight_max": dict(nn1_weight_max=0.012),  # binds: free weights pass 0.019 within 1 s
+    # binds: free weights reach 0.0126 (per joint) and 0.0139 (shared) within 1 s
+    "weight_max": dict(nn1_weight_max=0.012),
     "frozen_nn1": dict(learn_nn1=False),
     # a low level makes the guard fire on the paper arm (checked in test_guard_fires)
     "gain_backoff": dict(gain_backoff=0.9, gain_backoff_floor=0.05,
@@ -161,15 +162,7 @@ NSMC_OPTIONS = {
     # the estimator and the per-joint step; the elbow's gain per sample (~0.65) meets
     # the cap 0.1, the base joint's (~0.06) does not
     "sliding_rate": dict(nn1_step="sliding_rate", nn1_rate_cap=0.1),
-    # the recommended form reads per-joint hidden groups; the shared layer with it, and
-    # the groups with each other step that reads them (normalised with a leak,
-    # sliding-rate)
-    "shared": dict(nn1_hidden="shared"),
-    "per_joint": dict(nn1_hidden="per_joint"),
-    "per_joint_normalised": dict(nn1_hidden="per_joint", nn1_step="normalised",
-                                 nn1_leak=0.02),
-    "per_joint_sliding_rate": dict(nn1_hidden="per_joint", nn1_step="sliding_rate",
-                                   nn1_rate_cap=0.1),
+    "normalised_leak": dict(nn1_step="normalised", nn1_leak=0.02),
 }
 
 
@@ -209,10 +202,13 @@ def test_nominal_model_terms_parity(arm_name, tmp_path):
 
 
 @needs_cc
+@pytest.mark.parametrize("hidden", ["per_joint", "shared"])
 @pytest.mark.parametrize("options", list(NSMC_OPTIONS.values()), ids=list(NSMC_OPTIONS))
-def test_nsmc_options_parity(options, tmp_path):
-    """Every NSMC option the port implements, 2 s of the paper scenario."""
-    _check(f"nsmc {options}", paper_closed_loop(NSMC.recommended(**options), tmp_path, 2.0))
+def test_nsmc_options_parity(options, hidden, tmp_path):
+    """Every NSMC option the port implements, on per-joint hidden groups (the
+    recommended form) and on the shared layer, 2 s of the paper scenario."""
+    c = NSMC.recommended(**options, nn1_hidden=hidden)
+    _check(f"nsmc {options} {hidden}", paper_closed_loop(c, tmp_path, 2.0))
 
 
 def test_guard_fires_in_its_parity_case():

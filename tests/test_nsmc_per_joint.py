@@ -79,8 +79,10 @@ def test_one_joint_per_joint_is_the_shared_network():
 
 
 def test_per_joint_learns_the_paper_arm():
-    """On the paper arm the grouped network also learns U_eq: the final-second RMS
-    error falls below a quarter of its fixed-gain twin's (10 s; measured 0.077 / 0.12)."""
+    """On the paper arm the grouped network learns U_eq as the shared one does: the
+    final-second RMS error falls below a quarter of its fixed-gain twin's (10 s;
+    measured 0.085 / 0.125, the shared layer 0.078 / 0.119). What the groups change
+    shows on many-joint arms (docs/any_manipulator.md, "NN1's hidden layer")."""
     arm = TwoLinkArm.paper()
     ref = Sinusoid(amplitude=(1.0, 1.0), frequency=(0.5, 0.5))
     rms = []
@@ -100,5 +102,32 @@ def test_shared_as_printed_per_joint_recommended_and_bad_values_are_refused():
     assert p[NP_NN1_PER_JOINT] == 0.0
     p, _ = NSMC.recommended()._build(0)
     assert p[NP_NN1_PER_JOINT] == 1.0
-    with pytest.raises(ConfigError, match="nsmc.nn1_hidden"):
+    with pytest.raises(ConfigError, match=r"nsmc\.nn1_hidden = 'blocks' is not allowed: "
+                                          r"one of \('shared', 'per_joint'\)"):
         NSMC(nn1_hidden="blocks").reset(0)
+
+
+def test_a_shared_layers_state_does_not_load_into_per_joint_groups(tmp_path):
+    """A warm start from a shared layer's W_y would keep weights no update reads again:
+    refused, naming the block; a per-joint state loads and steps as the saved one, and
+    a per-joint state loads into a shared layer (its zeros are a valid shared W_y)."""
+    kw = dict(U_max=(50.0, 20.0), nn1_bias=True)
+    shared = NSMC.for_joints(2, nn1_hidden="shared", **kw).reset(0)
+    _samples(shared, 2, 50)
+    grouped = NSMC.for_joints(2, nn1_hidden="per_joint", **kw).reset(0)
+    before = grouped.get_state()
+    with pytest.raises(ConfigError, match=r"state\.W_y = .*nonzero weights outside"):
+        grouped.set_state(shared.get_state())
+    for k, v in grouped.get_state().items():  # nothing was loaded
+        np.testing.assert_array_equal(v, before[k])
+    shared.save_state(tmp_path / "shared.npz")
+    with pytest.raises(ConfigError, match=r"state\.W_y"):
+        grouped.load_state(tmp_path / "shared.npz")
+
+    _samples(grouped, 2, 50)
+    grouped.save_state(tmp_path / "grouped.npz")
+    again = NSMC.for_joints(2, nn1_hidden="per_joint", **kw).reset(1)
+    again.load_state(tmp_path / "grouped.npz")
+    np.testing.assert_array_equal(_samples(again, 2, 20, seed=5),
+                                  _samples(grouped, 2, 20, seed=5))
+    NSMC.for_joints(2, nn1_hidden="shared", **kw).reset(0).set_state(grouped.get_state())

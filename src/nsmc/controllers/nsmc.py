@@ -165,8 +165,16 @@ NP_NN1_RATE_CAP = 30  # the learning gain per sample is at most this
 # nn1_hidden = "per_joint": output j reads only its own HIDDEN_PER_JOINT hidden units
 NP_NN1_PER_JOINT = 31  # 1: per-joint hidden groups; 0 shared (as printed)
 NP_HEADER = 40  # slots 32-39 spare, zero
-#: hidden units per joint: NN1 has 4n = 8m hidden units (22), split evenly by joint
+#: hidden units per joint: NN1 has 4n = 8m hidden units (22), split evenly by joint. Fixed
+#: by the printed layer size, not a tunable: the groups must tile the layer exactly.
 HIDDEN_PER_JOINT = 8
+assert HIDDEN_PER_JOINT == 4 * 2  # 4n / m with n = 2m
+
+
+def _off_group(m: int) -> np.ndarray:
+    """(m, 8m) mask of the output weights joint j does not own under per-joint groups."""
+    owner = np.arange(HIDDEN_PER_JOINT * m) // HIDDEN_PER_JOINT
+    return owner[None, :] != np.arange(m)[:, None]
 
 
 @kernel(inline=True)
@@ -389,8 +397,9 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
         if p[NP_NN1_NORMALISED] != 0.0 or p[NP_NN1_RATE] != 0.0:
             for i in range(nz):
                 zz += s[o_z + i] * s[o_z + i]
-            for i in range(nh):
-                yy += s[o_y + i] * s[o_y + i]
+            if not grouped:  # the groups use their own |Y_j|^2 instead
+                for i in range(nh):
+                    yy += s[o_y + i] * s[o_y + i]
         if p[NP_NN1_RATE] != 0.0 and mu > 0.0:
             # per joint, scale the error signal so that the update moves U_eq_hat,k by
             # at most lam_k Ts U_c,k (first order, g' <= 1/2): lam_k = kappa x the
@@ -461,11 +470,11 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
                     for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
                         yj2 += s[o_y + i] * s[o_y + i]
                     mj = p[NP_MU] / (1.0 + yj2)
-                for i in range(nh):
-                    if i < 4 * n and i // HIDDEN_PER_JOINT != j:
-                        continue
+                for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
                     w = s[o_wy + j * nh + i]
                     s[o_wy + j * nh + i] = w + mj * s[o_dy + j] * s[o_y + i] - leak * w
+                w = s[o_wy + j * nh + 4 * n]
+                s[o_wy + j * nh + 4 * n] = w + mj * s[o_dy + j] * s[o_y + 4 * n] - leak * w
             elif leak != 0.0:
                 for i in range(nh):
                     w = s[o_wy + j * nh + i]
@@ -873,11 +882,25 @@ class NSMC(Controller):
         views["W_z"][...] = rng.uniform(-a, a, views["W_z"].size).reshape(views["W_z"].shape)
         views["W_y"][...] = rng.uniform(-a, a, views["W_y"].size).reshape(views["W_y"].shape)
         if self.nn1_hidden == "per_joint":  # output j keeps its own units and the bias
-            owner = np.arange(4 * n) // HIDDEN_PER_JOINT
-            views["W_y"][:, :4 * n][owner[None, :] != np.arange(m)[:, None]] = 0.0
+            views["W_y"][:, :4 * n][_off_group(m)] = 0.0
         views["G"][...] = v["G_init"]
         views["K"][...] = v["K_init"]
         return p, s
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Load learned state blocks. With ``nn1_hidden = "per_joint"`` a W_y holding
+        weights outside a joint's own hidden group (a state trained on the shared layer)
+        is refused: those weights would be kept but never read or trained again, and the
+        output would jump at the warm start."""
+        m = int(self.n_joints)
+        wy = state.get("W_y") if self.nn1_hidden == "per_joint" else None
+        if wy is not None and np.shape(wy) == (m, 8 * m + 1) \
+                and np.any(np.asarray(wy, float)[:, :8 * m][_off_group(m)] != 0.0):
+            raise ConfigError("state.W_y", "nonzero weights outside the joints' hidden "
+                              "groups", "zero there under nn1_hidden = 'per_joint' (a "
+                              "state trained with nn1_hidden = 'shared' does not load "
+                              "into it)")
+        super().set_state(state)
 
     def state_layout(self) -> StateLayout:
         """The blocks of ``state_`` (:data:`STATE_BLOCKS`, shapes :func:`nsmc_state_shapes`)."""

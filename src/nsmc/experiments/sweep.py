@@ -207,8 +207,9 @@ def folder_lock(out: Path, what: str = "sweep") -> Iterator[None]:
 
 def recommended_rule() -> dict[str, Any]:
     """What the recommended NSMC's sizing rule is built from: a study of variants of it
-    keys its point files by this too, so that a study resumed after the rule changed
-    runs again instead of reusing figures of the old rule."""
+    keys its point files by this too, so that a study resumed after the rule or the
+    kernel changed runs again instead of reusing figures of the old one. The kernel is
+    named by a digest of its module's source (any edit there counts)."""
     from .. import __version__
     from ..controllers import nsmc as rule
 
@@ -216,6 +217,8 @@ def recommended_rule() -> dict[str, Any]:
                         "K_fraction": rule.K_FRACTION,
                         "nn1_scale_fraction": rule.NN1_SCALE_FRACTION,
                         "input_max_floor": rule.INPUT_MAX_FLOOR,
+                        "kernel_source": hashlib.sha256(
+                            Path(rule.__file__).read_bytes()).hexdigest()[:16],
                         "nsmc_version": __version__})
 
 
