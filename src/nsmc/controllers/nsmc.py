@@ -72,7 +72,9 @@ measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
     only group j (and the bias unit), so a hidden unit learns from one joint's error
     signal. Every group still sees the whole Z. On a shared layer a heavy joint's
     learning moves the hidden units a light joint's output reads; its error signal is
-    then the light joint's disturbance (UR5's wrist 3, docs/any_manipulator.md).
+    then the light joint's disturbance (UR5's wrist 3, docs/any_manipulator.md). A
+    learned state with weights outside the groups (trained on a shared layer) does not
+    load into per-joint groups (:meth:`NSMC.set_state` raises a ConfigError).
 ``nn1_inputs``
     ``"desired_and_state"`` (faithful: Z = [X_d; X] (22)) or ``"desired"`` (the X
     inputs held at zero, as in Kawato's feedback-error learning: NN1 is then a learned
