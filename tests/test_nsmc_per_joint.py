@@ -130,4 +130,8 @@ def test_a_shared_layers_state_does_not_load_into_per_joint_groups(tmp_path):
     again.load_state(tmp_path / "grouped.npz")
     np.testing.assert_array_equal(_samples(again, 2, 20, seed=5),
                                   _samples(grouped, 2, 20, seed=5))
-    NSMC.for_joints(2, nn1_hidden="shared", **kw).reset(0).set_state(grouped.get_state())
+    # into a shared layer: the same network until its first update (same first torque)
+    as_shared = NSMC.for_joints(2, nn1_hidden="shared", **kw).reset(0)
+    as_shared.set_state(grouped.get_state())
+    np.testing.assert_array_equal(_samples(as_shared, 2, 1, seed=6),
+                                  _samples(grouped, 2, 1, seed=6))

@@ -895,9 +895,10 @@ class NSMC(Controller):
         is refused: those weights would be kept but never read or trained again, and the
         output would jump at the warm start."""
         m = int(self.n_joints)
+        h = HIDDEN_PER_JOINT * m  # the hidden units; the bias unit is column h
         wy = state.get("W_y") if self.nn1_hidden == "per_joint" else None
-        if wy is not None and np.shape(wy) == (m, 8 * m + 1) \
-                and np.any(np.asarray(wy, float)[:, :8 * m][_off_group(m)] != 0.0):
+        if wy is not None and np.shape(wy) == (m, h + 1) \
+                and np.any(np.asarray(wy, float)[:, :h][_off_group(m)] != 0.0):
             raise ConfigError("state.W_y", "nonzero weights outside the joints' hidden "
                               "groups", "zero there under nn1_hidden = 'per_joint' (a "
                               "state trained with nn1_hidden = 'shared' does not load "
