@@ -187,6 +187,30 @@ class AdaptiveSMC(Controller):
     def state_layout(self) -> StateLayout:
         return StateLayout([("K", (int(self.n_joints),))])
 
+    def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
+        """With the boundary-layer switching, K_max held so that the slope at the largest
+        gain, G_v K_max / eps, gives a sampled loop gain <= LOOP_GAIN_LIMIT of an
+        identification, and K_init, mu no higher (the sign switching has no slope to
+        hold: unchanged)."""
+        from .sizing import LOOP_GAIN_LIMIT, slope_factor
+
+        if self.switching != "sat":
+            return {}
+        m = int(self.n_joints)
+        G = np.asarray(self.G if self.G is not None else
+                       np.hstack([20.0 * np.eye(m), np.eye(m)]), float)
+        Gv = np.diag(G[:, m:])
+        eps = np.broadcast_to(np.asarray(self.eps, float), (m,))
+        K_init = np.broadcast_to(np.asarray(self.K_init, float), (m,))
+        mu = np.broadcast_to(np.asarray(self.mu, float), (m,))
+        K_max = (np.broadcast_to(np.asarray(self.K_max, float), (m,)) if self.K_max is not None
+                 else np.full(m, np.inf))
+        top = np.where(np.isfinite(K_max), K_max, np.asarray(identification.tau_max, float))
+        f = slope_factor(Gv * top / eps, identification, Ts, LOOP_GAIN_LIMIT)
+        K_max = top * f
+        return {"K_max": K_max, "K_init": np.minimum(K_init, K_max),
+                "mu": np.minimum(mu, 0.5 * K_max)}
+
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         name = "adaptive_smc"
         m = joint_count(name, self.n_joints)

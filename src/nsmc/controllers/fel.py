@@ -221,6 +221,14 @@ class FEL(Controller):
             raise ConfigError(f"{self.name}.{key}", getattr(self, key), "numbers > 0")
         return a
 
+    def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
+        """K_D held to the sampled loop gain K_D b_max Ts <= LOOP_GAIN of an
+        identification (:func:`nsmc.controllers.sizing.slope_factor`)."""
+        from .sizing import slope_factor
+
+        K_D = np.broadcast_to(np.asarray(self.K_D, float), (int(self.n_joints),))
+        return {"K_D": K_D * slope_factor(K_D, identification, Ts)}
+
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         m = joint_count(self.name, self.n_joints)
         n_in = self._n_inputs(m)

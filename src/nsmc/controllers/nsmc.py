@@ -673,40 +673,46 @@ class NSMC(Controller):
 
     # --- presets ---------------------------------------------------------------------
     @classmethod
-    def paper(cls, plant: Any = None, reference: Any = None, **overrides: Any) -> NSMC:
+    def paper(cls, plant: Any = None, reference: Any = None, identification: Any = None,
+              **overrides: Any) -> NSMC:
         """The faithful form with every published value (EQUATIONS.md).
 
         With a ``plant``, the published gains carry over as fractions of the published
         arm's torque limits (:func:`faithful_sizing`); on the paper arm that is the
         published values themselves. ``reference`` is accepted for a uniform signature
-        (the faithful form's normalisation is the published-style (pi, 5)).
+        (the faithful form's normalisation is the published-style (pi, 5)). With an
+        ``identification`` K is held to the sampled loop gain of
+        :func:`identified_gains` (a deviation beside the printed form).
         """
         kw = faithful_sizing(plant, overrides) if plant is not None else {}
+        if identification is not None:
+            kw = identified_gains(kw, identification, overrides.get("Ts", PAPER_TS),
+                                  scale_nn1=False)
         kw.update(overrides)
         return cls(**kw)
 
     @classmethod
     def recommended(cls, plant: Any = None, reference: Any = None,
-                    **overrides: Any) -> NSMC:
+                    identification: Any = None, **overrides: Any) -> NSMC:
         """The recommended preset sized for ``plant`` and ``reference`` by
         :func:`recommended_sizing` (torque limits, the reference's maxima, the sample
         time; no model). Without a plant: the paper arm and the paper's reference.
         docs/reproduction.md and docs/any_manipulator.md give the evidence."""
         if plant is None:
             plant, reference = _paper_task(reference)
-        kw = recommended_sizing(plant, reference, overrides)
+        kw = recommended_sizing(plant, reference, overrides, identification)
         kw.update(overrides)
         return cls(**kw)
 
     @classmethod
     def model_free(cls, plant: Any = None, reference: Any = None,
-                   **overrides: Any) -> NSMC:
+                   identification: Any = None, **overrides: Any) -> NSMC:
         """The exact model-free twin of ``recommended(plant, reference)``: the same G
         and K, both networks off (U = K h(G E), fixed gains). Without a plant, the
         twin of the paper-arm sizing (``recommended()``)."""
         if plant is None:
             plant, reference = _paper_task(reference)
-        kw = recommended_sizing(plant, reference, overrides)
+        kw = recommended_sizing(plant, reference, overrides, identification)
         kw.update(overrides)
         kw.update(MODEL_FREE)
         return cls(**kw)
@@ -1021,7 +1027,8 @@ def _scaled_diag(published: Any, r: np.ndarray) -> np.ndarray:
 
 
 def recommended_sizing(plant: Any, reference: Any = None,
-                       given: dict[str, Any] | None = None) -> dict[str, Any]:
+                       given: dict[str, Any] | None = None,
+                       identification: Any = None) -> dict[str, Any]:
     """The recommended preset's hyperparameters for ``plant`` and ``reference``.
 
     The same rule on every arm, from what a user knows: the torque limits tau_max (K by
@@ -1029,7 +1036,9 @@ def recommended_sizing(plant: Any, reference: Any = None,
     0.75 tau_max), the reference's maxima per joint (Z normalised by max |q_d| and
     max |q_d'|, floored at 0.1; the published-style (pi, 5) without a reference) and
     the readings of :data:`RECOMMENDED_READINGS`. Infinite torque limits: a
-    ConfigError naming the controller keys to give instead.
+    ConfigError naming the controller keys to give instead. With an
+    ``identification`` (:class:`nsmc.identify.Identification`), K and NN1's scale are
+    then held to what the arm shows (:func:`identified_gains`).
     """
     from ..trajectories import reference_bounds
 
@@ -1042,7 +1051,60 @@ def recommended_sizing(plant: Any, reference: Any = None,
         qmax = np.maximum(np.broadcast_to(np.asarray(b.q, float), (m,)), INPUT_MAX_FLOOR[0])
         vmax = np.maximum(np.broadcast_to(np.asarray(b.dq, float), (m,)), INPUT_MAX_FLOOR[1])
         kw["input_max"] = np.concatenate([qmax, vmax, qmax, vmax])
+    if identification is not None:
+        Ts = float((given or {}).get("Ts", identification.Ts))
+        kw = identified_gains(kw, identification, Ts)
     return kw
+
+
+#: with an identification, NN1's output scale U_max = NN1_UEQ_MARGIN x the identified
+#: equivalent-control peak, between NN1_SCALE_FLOOR and NN1_SCALE_FRACTION of tau_max:
+#: room for the equivalent control (the 0.75 tau_max of the rule without one covered
+#: the Lewis arm's 0.49) without a scale that lets NN1's output run to most of the
+#: torque limit on a joint that needs a tenth of it
+NN1_UEQ_MARGIN = 3.0
+NN1_SCALE_FLOOR = 0.1
+
+
+def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
+                     scale_nn1: bool = True) -> dict[str, Any]:
+    """A sizing's K held to the sampled loop gain the arm shows.
+
+    Per joint j, with b_j the identification's largest (M^-1)_jj over the reference
+    and h'(0) = 1/2: K_init,jj is scaled so that h'(0) G_v,init,jj K_init,jj b_j Ts <=
+    :data:`~nsmc.controllers.sizing.LOOP_GAIN` (it is only ever lowered), K_min,jj and
+    row j's off-diagonal limits by the same factor, and K_max,jj further so that the
+    same figure at G_v,max and K_max stays <= LOOP_GAIN_LIMIT (not below K_init,jj).
+    With ``scale_nn1``, NN1's U_max = NN1_UEQ_MARGIN x the identified equivalent
+    control's peak, within [NN1_SCALE_FLOOR, NN1_SCALE_FRACTION] x tau_max."""
+    from ..identify.result import H_SLOPE, as_identification
+    from .sizing import LOOP_GAIN, LOOP_GAIN_LIMIT, slope_factor
+
+    out = dict(kw)
+    m = int(out.get("n_joints", identification.n_joints))
+    ident = as_identification(identification, m)
+    K0 = np.array(out["K_init"], dtype=float)
+    Kmin = np.array(out["K_min"], dtype=float)
+    Kmax = np.array(out["K_max"], dtype=float)
+    Gv0 = np.diag(np.asarray(out.get("G_init", PAPER_G_INIT), float)[:, m:])
+    Gvmax = np.diag(np.asarray(out.get("G_max", PAPER_G_MAX), float)[:, m:])
+    d = np.diag_indices(m)
+    f = slope_factor(H_SLOPE * Gv0 * K0[d], ident, Ts, LOOP_GAIN)
+    off = ~np.eye(m, dtype=bool)
+    K0[d] *= f
+    Kmin[d] = np.minimum(Kmin[d] * f, K0[d])
+    Kmax[d] *= f
+    Kmax[off] *= np.repeat(f, m).reshape(m, m)[off]
+    Kmin[off] *= np.repeat(f, m).reshape(m, m)[off]
+    f2 = slope_factor(H_SLOPE * Gvmax * Kmax[d], ident, Ts, LOOP_GAIN_LIMIT)
+    Kmax[d] = np.maximum(Kmax[d] * f2, K0[d])
+    out.update(K_init=K0, K_min=Kmin, K_max=Kmax)
+    if scale_nn1:
+        tau = np.asarray(ident.tau_max, float)
+        U = np.clip(NN1_UEQ_MARGIN * np.asarray(ident.ueq_peak, float),
+                    NN1_SCALE_FLOOR * tau, NN1_SCALE_FRACTION * tau)
+        out["U_max"] = U
+    return out
 
 
 class _PaperArmLimits:
@@ -1064,11 +1126,12 @@ def _paper_task(reference: Any) -> tuple[Any, Any]:
 # Presets (config kinds): each the same rule on every plant
 # --------------------------------------------------------------------------------------
 def _kind(make: Any, forced: dict[str, Any] | None = None) -> Any:
-    def build(plant: Any, Ts: float, /, reference: Any = None, **hyper: Any) -> NSMC:
+    def build(plant: Any, Ts: float, /, reference: Any = None, identification: Any = None,
+              **hyper: Any) -> NSMC:
         kw: dict[str, Any] = {"Ts": Ts}
         kw.update(hyper)
         kw.update(forced or {})
-        return make(plant, reference, **kw)
+        return make(plant, reference, identification=identification, **kw)
     return build
 
 

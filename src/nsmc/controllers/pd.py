@@ -91,6 +91,16 @@ class PD(Controller):
         kw.update(hyper)
         return cls(**kw)
 
+    def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
+        """Kd (and Kp with it) held to the sampled loop gain Kd b_max Ts <= LOOP_GAIN
+        of an identification (:func:`nsmc.controllers.sizing.slope_factor`)."""
+        from .sizing import slope_factor
+
+        m = int(self.n_joints)
+        Kd = np.broadcast_to(np.asarray(self.Kd, float), (m,))
+        f = slope_factor(Kd, identification, Ts)
+        return {"Kd": Kd * f, "Kp": np.broadcast_to(np.asarray(self.Kp, float), (m,)) * f}
+
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         m = joint_count("pd", self.n_joints)
         Kp, Kd = pd_gains("pd", self.Kp, self.Kd, m)

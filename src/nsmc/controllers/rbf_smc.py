@@ -278,6 +278,18 @@ class RBFSMC(Controller):
         return StateLayout([("W", (m, nf)), ("Phi", (nf,)), ("g", (m * N_INPUTS * L,)),
                             ("rates", (2 * m,))], n_learned=1)
 
+    def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
+        """K_D and K held together to the sampled loop gain G_v (K_D + K / phi_b) b_max Ts
+        <= LOOP_GAIN of an identification (:func:`nsmc.controllers.sizing.slope_factor`)."""
+        from .sizing import slope_factor
+
+        m = int(self.n_joints)
+        K_D = np.broadcast_to(np.asarray(self.K_D, float), (m,))
+        K = np.broadcast_to(np.asarray(self.K, float), (m,))
+        Gv = np.diag(np.asarray(self.G, float)[:, m:])
+        f = slope_factor(Gv * (K_D + K / float(self.boundary_layer)), identification, Ts)
+        return {"K_D": K_D * f, "K": K * f}
+
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         name = "rbf_smc"
         m = joint_count(name, self.n_joints)

@@ -169,16 +169,40 @@ def preset(name: Any) -> Preset:
 
 
 def build_controller(name: str, plant: Any, Ts: float, /, reference: Any = None,
-                     **hyper: Any) -> Any:
+                     identification: Any = None, **hyper: Any) -> Any:
     """Build preset ``name`` for ``plant`` at sample time ``Ts`` (s) and the task
     ``reference`` (its maxima may size the gains; None: the preset's defaults), with
     config overrides ``hyper`` (plus ``nominal_scale`` for model-based controllers);
-    unknown keys raise ConfigError naming them."""
+    unknown keys raise ConfigError naming them.
+
+    ``identification`` (an :class:`nsmc.identify.Identification` or the path of its
+    JSON): the rule then also reads what the arm showed. NSMC's presets take it into
+    their sizing; a class with ``sized_to(identification, Ts) -> dict`` has those
+    hyperparameters replaced (keys given in ``hyper`` are kept as given); a class
+    without it (the model-based laws, whose loop does not depend on b) is unchanged.
+    """
     p = preset(name)
+    if identification is not None:
+        from ..identify.result import as_identification
+
+        ident = as_identification(identification, int(plant.n_joints),
+                                  "controller.identification")
+        if "identification" in inspect.signature(p.build).parameters:
+            return _build_checked(p, plant, Ts, reference, hyper, identification=ident)
+        c = _build_checked(p, plant, Ts, reference, hyper)
+        adjust = getattr(c, "sized_to", None)
+        if adjust is not None:
+            c.set_params(**{k: v for k, v in adjust(ident, Ts).items() if k not in hyper})
+        return c
+    return _build_checked(p, plant, Ts, reference, hyper)
+
+
+def _build_checked(p: Preset, plant: Any, Ts: float, reference: Any, hyper: dict[str, Any],
+                   **extra: Any) -> Any:
     known = [k for k in p.cls.param_names() if k not in ("nominal", "n_joints")]
-    extra = ["nominal_scale"] if p.needs_model else []
+    keys = ["nominal_scale"] if p.needs_model else []
     for k, v in hyper.items():
-        if k not in known and k not in extra:
+        if k not in known and k not in keys:
             raise ConfigError(f"controller.{k}", v,
-                              f"a known key: {', '.join(['kind', *extra, *known])}")
-    return p.build(plant, Ts, reference=reference, **hyper)
+                              f"a known key: {', '.join(['kind', *keys, *known])}")
+    return p.build(plant, Ts, reference=reference, **extra, **hyper)

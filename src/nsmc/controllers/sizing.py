@@ -93,3 +93,35 @@ def reference_scales(reference: Any, m: int) -> tuple[np.ndarray, np.ndarray]:
         v = np.where(moving, dq, v)
         w = np.where(moving, ddq / np.where(moving, dq, 1.0), w)
     return v, w
+
+
+# --------------------------------------------------------------------------------------
+# Sizing that sees the arm: the sampled loop's gain per sample from an identification
+# --------------------------------------------------------------------------------------
+#: the sampled loop gain per sample, slope b_max Ts, a rule's initial gains are held
+#: at when an identification shows the torque-sized gains would exceed it. The bound
+#: of stability is 2 (a one-sample loop S_k+1 = (1 - g) S_k); at 0.5 an error is
+#: halved each sample with a 4x margin for b's change over the workspace and its
+#: estimate, and the paper arm's base joint (0.13) is untouched. Chosen on the
+#: population seeds 1 and 2 and the standard arms (docs/any_manipulator.md).
+LOOP_GAIN = 0.5
+#: the same figure at the upper limits an adaptation may drive the gains to
+LOOP_GAIN_LIMIT = 1.5
+#: NO_IDENTIFICATION_NOTE is printed once where a rule sizes without one
+NO_IDENTIFICATION_NOTE = ("sized from the torque limits alone: without an identification "
+                          "(nsmc identify) the rule cannot see the sampled loop's gain "
+                          "K b Ts, which spans four decades across arms")
+
+
+def slope_factor(slope: Any, identification: Any, Ts: float,
+                 loop_gain: float = LOOP_GAIN) -> np.ndarray:
+    """Per joint, the factor in (0, 1] that brings a feedback slope (N m per rad/s of
+    velocity error at small errors) to a sampled loop gain slope b_max Ts of at most
+    ``loop_gain``; 1 without an identification or where the slope already is."""
+    s = np.asarray(slope, float)
+    if identification is None:
+        return np.ones_like(s)
+    g = identification.loop_gain(s, Ts)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(g > loop_gain, loop_gain / g, 1.0)
+    return f

@@ -72,9 +72,38 @@ def variant(plant: Any, nn1_scale: float | None, overrides: dict[str, Any]) -> d
     return {**overrides, "U_max": nn1_scale * np.asarray(plant.tau_max, float)}
 
 
+#: where a sizing's identification comes from: none (the rules without one), the
+#: plant's model (exact), the identification experiment on the simulated arm
+IDENTIFY = ("none", "model", "experiment")
+
+
+def arm_identification(preset: ArmPreset, source: str, options: SimOptions | None = None
+                       ) -> Any:
+    """The identification of ``preset``'s arm along its reference: None for "none",
+    :func:`nsmc.identify.from_model` for "model", the experiment
+    (:func:`nsmc.identify.identify`, under ``options``' sensors) for "experiment"."""
+    if source not in IDENTIFY:
+        raise ConfigError("--identify", source, f"one of {IDENTIFY}")
+    if source == "none":
+        return None
+    from ..identify import from_model, identify
+
+    plant, ref = preset.make_plant(), preset.make_reference()
+    opts = options if options is not None else _options(preset)
+    if source == "model":
+        return from_model(plant, ref, preset.Ts, options=opts)
+    return identify(plant, ref, Ts=preset.Ts, options=opts)
+
+
+def _options(preset: ArmPreset) -> SimOptions:
+    return SimOptions(Ts=preset.Ts) if preset.substeps is None else SimOptions(
+        Ts=preset.Ts, substeps=preset.substeps)
+
+
 def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 0.1,
                  seeds: int = 10, max_error: float = 0.2, nn1_scale: float | None = None,
-                 options: SimOptions | None = None, **overrides: Any) -> dict[str, Any]:
+                 options: SimOptions | None = None, identification: Any = None,
+                 **overrides: Any) -> dict[str, Any]:
     """The targets' figures for the recommended NSMC on one arm (JSON-ready).
 
     ``overrides`` change NSMC hyperparameters of both the controller and its twin (NN1
@@ -99,8 +128,10 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
     def run(c: NSMC, e0: Any, seed: int = 0) -> Any:
         return simulate(plant, c, ref, duration, options=opts, initial_error=e0, seed=seed)
 
-    nsmc = NSMC.recommended(plant, ref, Ts=preset.Ts, **overrides)
-    twin = NSMC.model_free(plant, ref, Ts=preset.Ts, **overrides)
+    nsmc = NSMC.recommended(plant, ref, Ts=preset.Ts, identification=identification,
+                            **overrides)
+    twin = NSMC.model_free(plant, ref, Ts=preset.Ts, identification=identification,
+                           **overrides)
     e0 = [initial_error] * m
     a, b = run(nsmc, e0), run(twin, e0)
     out: dict[str, Any] = {"arm": preset.name, "title": preset.title, "Ts": preset.Ts,
@@ -116,6 +147,14 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
         ch, ch_t = (_cycles(a, preset.period, mt.chattering_index),
                     _cycles(b, preset.period, mt.chattering_index))
         sat = _cycles(a, preset.period, lambda r, w: mt.saturation_fraction(r, tau, w))
+        # from the second cycle on: bursts the after-the-3rd targets do not see, and
+        # chattering per unit of torque limit, beside the ratio to a twin that may not move
+        out.update(worst_from_2nd=rms[1:].max(axis=0) / rms[-1],
+                   chattering_vs_twin_from_2nd=(ch[1:] / np.maximum(ch_t[1:], 1e-300)).max(
+                       axis=0),
+                   chattering_per_limit=(ch[1:] / np.asarray(tau, float)).max(axis=0),
+                   twin_chattering_per_limit=(ch_t[1:] / np.asarray(tau, float)).max(axis=0),
+                   saturation_from_2nd=sat[1:].max(axis=0))
         out.update(
             final_rms=rms[-1], twin_final_rms=rms_t[-1], final_vs_twin=rms[-1] / rms_t[-1],
             worst_vs_final=rms[SKIP:].max(axis=0) / rms[-1],
@@ -366,7 +405,42 @@ def preset_from_config(path: str | Path) -> ArmPreset:
     return config_arm(path)[0]
 
 
+def _population_main(args: argparse.Namespace) -> int:
+    from .any_arm_population import population_table, run_population
+
+    if args.population < 1:
+        raise ConfigError("--population", args.population, "an integer >= 1")
+    if args.seed < 0:
+        raise ConfigError("--seed", args.seed, "an integer >= 0")
+    if args.jobs < 1:
+        raise ConfigError("--jobs", args.jobs, "an integer >= 1")
+    out = Path(args.out)
+    rows = run_population(args.population, args.seed, out, identify=args.identify,
+                          cycles=args.cycles, seeds=args.seeds, baselines=args.baselines,
+                          jobs=args.jobs, quiet=args.quiet)
+    command = (f"nsmc any-arm --population {args.population} --seed {args.seed} "
+               f"--identify {args.identify} --cycles {args.cycles} --seeds {args.seeds}"
+               + (" --baselines" if args.baselines else ""))
+    text = population_table(rows, command)
+    atomic_write_text(out / f"population_{args.identify}.json",
+                      json.dumps({"rows": rows}, indent=1))
+    atomic_write_text(out / f"population_{args.identify}.md", text)
+    if args.doc:
+        write_doc(Path(args.doc), text, args.marker)
+    print(text)
+    print(f"nsmc any-arm: wrote {out / f'population_{args.identify}.md'}", file=sys.stderr)
+    return 0
+
+
 def _main(args: argparse.Namespace) -> int:
+    if args.cycles < SKIP + 1:
+        raise ConfigError("--cycles", args.cycles, f"an integer >= {SKIP + 1}")
+    if args.seeds < 0:
+        raise ConfigError("--seeds", args.seeds, "an integer >= 0")
+    if args.identify not in IDENTIFY:
+        raise ConfigError("--identify", args.identify, f"one of {IDENTIFY}")
+    if args.population is not None:
+        return _population_main(args)
     if args.arms is None:
         names = [] if args.config else list(arms())
     else:
@@ -378,10 +452,6 @@ def _main(args: argparse.Namespace) -> int:
         preset, options = config_arm(c)
         presets.append(preset)
         sims.append(options)
-    if args.seeds < 0:
-        raise ConfigError("--seeds", args.seeds, "an integer >= 0")
-    if args.cycles < SKIP + 1:
-        raise ConfigError("--cycles", args.cycles, f"an integer >= {SKIP + 1}")
     overrides = parse_settings(args.set or [])
     if args.nn1_scale is not None and not (math.isfinite(args.nn1_scale)
                                            and args.nn1_scale > 0):
@@ -397,8 +467,10 @@ def _main(args: argparse.Namespace) -> int:
     rows = []
     for p, sim in zip(presets, sims, strict=True):
         t0 = time.perf_counter()
+        ident = arm_identification(p, args.identify, sim)
         row = evaluate_arm(p, cycles=args.cycles, seeds=args.seeds,
-                           nn1_scale=args.nn1_scale, options=sim, **overrides)
+                           nn1_scale=args.nn1_scale, options=sim, identification=ident,
+                           **overrides)
         if perturb:
             row["perturbed"] = [perturbed(p, k, f, cycles=args.cycles, options=sim,
                                           nn1_scale=args.nn1_scale, **overrides)
@@ -411,6 +483,7 @@ def _main(args: argparse.Namespace) -> int:
         f" --config {c}" for c in args.config or []) + (
         f" --cycles {args.cycles}" if args.cycles != 10 else "") + (
         f" --seeds {args.seeds}" if args.seeds != 10 else "") + (
+        f" --identify {args.identify}" if args.identify != "none" else "") + (
         f" --nn1-scale {args.nn1_scale:g}" if args.nn1_scale is not None else "") + "".join(
         f" --set {x}" for x in (args.set or [])) + "".join(
         f" --perturb {x}" for x in (args.perturb or []))
@@ -458,5 +531,18 @@ def register(sub: Any) -> None:
                    help="also measure the targets with numeric hyperparameter KEY x each "
                         "factor, e.g. mu=0.9,1.1: does a result hold near the rule? "
                         "(repeatable)")
+    p.add_argument("--identify", choices=IDENTIFY, default="none",
+                   help="size from an identification: the plant's model (exact) or the "
+                        "identification experiment on the simulated arm (default "
+                        "%(default)s: the rules without one)")
+    p.add_argument("--population", metavar="N", type=int, default=None,
+                   help="instead of the standard arms, N generated arms "
+                        "(nsmc.plants.population)")
+    p.add_argument("--seed", type=int, default=0, help="the population's seed "
+                   "(default %(default)s)")
+    p.add_argument("--baselines", action="store_true",
+                   help="with --population: also run every baseline for its saturation")
+    p.add_argument("--jobs", type=int, default=1, help="with --population: arms run in "
+                   "this many processes (default %(default)s)")
     p.add_argument("--quiet", action="store_true", help="no per-arm progress lines")
     p.set_defaults(func=_main)
