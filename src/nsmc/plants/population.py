@@ -44,6 +44,9 @@ TORQUE_MARGIN = (1.5, 5.0)
 FREQUENCY = (0.2, 1.0)  # Hz
 SAMPLE_TIMES = (0.001, 0.002)
 NO_GRAVITY = 0.25
+#: the seed whose 50 arms docs/any_manipulator.md reports; fixed before any run on it.
+#: Sizing rules are chosen on other seeds (1 and 2), never on this one.
+REPORT_SEED = 2026
 
 
 def _log_uniform(rng: np.random.Generator, lo: float, hi: float, size: Any = None) -> Any:
