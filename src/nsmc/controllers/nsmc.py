@@ -1063,6 +1063,8 @@ def recommended_sizing(plant: Any, reference: Any = None,
 #: the Lewis arm's 0.49) without a scale that lets NN1's output run to most of the
 #: torque limit on a joint that needs a tenth of it
 NN1_UEQ_MARGIN = 3.0
+#: with an identification, (37)'s g1 scaled by the smallest loop-gain factor
+NN2_RATE_BY_GAIN = True
 NN1_SCALE_FLOOR = 0.1
 
 
@@ -1098,7 +1100,18 @@ def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
     Kmin[off] *= np.repeat(f, m).reshape(m, m)[off]
     f2 = slope_factor(H_SLOPE * Gvmax * Kmax[d], ident, Ts, LOOP_GAIN_LIMIT)
     Kmax[d] = np.maximum(Kmax[d] * f2, K0[d])
-    out.update(K_init=K0, K_min=Kmin, K_max=Kmax)
+    # where K_max alone cannot hold it (K_max = K_init), G_v's upper limit does
+    Gmax = np.array(out.get("G_max", PAPER_G_MAX), dtype=float)
+    f3 = slope_factor(H_SLOPE * Gvmax * Kmax[d], ident, Ts, LOOP_GAIN_LIMIT)
+    Gmax[d[0], m + d[1]] = np.maximum(Gvmax * f3, Gv0)
+    out.update(K_init=K0, K_min=Kmin, K_max=Kmax, G_max=Gmax)
+    if NN2_RATE_BY_GAIN:
+        # (37)'s first term moves K by g1 S Int h dt, N m whatever K's scale: on a joint
+        # whose K was lowered by f its relative rate grows by 1/f. g1 scales with the
+        # smallest f (gammas are one set for all joints), so no joint's K runs away.
+        g = np.array(out.get("gammas", PAPER_GAMMAS), dtype=float)
+        g[0] *= float(np.min(f))
+        out["gammas"] = g
     if scale_nn1:
         tau = np.asarray(ident.tau_max, float)
         U = np.clip(NN1_UEQ_MARGIN * np.asarray(ident.ueq_peak, float),

@@ -129,9 +129,10 @@ class PinocchioPlant(PlantBase):
     ----------
     model : pinocchio.Model
         Kinematic tree; copied, so later changes to it do not reach the plant. Every
-        joint must have one configuration and one velocity coordinate (revolute or
-        prismatic; nq == nv): q is then joint angles (rad) or displacements (m) and
-        ``q + h q'`` is a valid update.
+        joint must be revolute, continuous or prismatic: q is then joint angles (rad)
+        or displacements (m) and ``q + h q'`` is a valid update. A continuous joint
+        (nq = 2: cos, sin) becomes a revolute one about the same axis, its angle the
+        coordinate (the dynamics are the same; :meth:`_bounded`).
     friction_viscous : float or array (m,), optional
         Viscous friction F_v, N m s/rad. Default: ``model.damping`` (URDF
         ``<dynamics damping>``).
@@ -181,6 +182,7 @@ class PinocchioPlant(PlantBase):
         model = pin.Model(model)  # private copy: the plant's physics is fixed
         if joint_names is not None:
             model = self._reduced(pin, model, joint_names)
+        model = self._bounded(pin, model)
         self._check_joints(model)
         if not gravity:
             model.gravity = pin.Motion.Zero()
@@ -236,6 +238,53 @@ class PinocchioPlant(PlantBase):
         return pin.buildReducedModel(model, lock, pin.neutral(model))
 
     @staticmethod
+    def _bounded(pin: Any, model: Any) -> Any:
+        """The model with each continuous joint (a URDF ``continuous``: Pinocchio's
+        unbounded revolute, configuration (cos q, sin q), nq = 2, nv = 1) replaced by
+        a revolute joint about the same axis with the same placement and body: the same
+        dynamics, with the angle q itself as the configuration (nq = nv = 1), so
+        ``q + h q'`` stays a valid update and an angle past pi is just an angle."""
+        kinds = {"JointModelRUBX": "JointModelRX", "JointModelRUBY": "JointModelRY",
+                 "JointModelRUBZ": "JointModelRZ"}
+        names = [model.joints[i].shortname() for i in range(1, model.njoints)]
+        if not any(n in kinds or n == "JointModelRevoluteUnboundedUnaligned" for n in names):
+            return model
+        out = pin.Model()
+        out.name = model.name
+        out.gravity = model.gravity
+        for i in range(1, model.njoints):
+            j = model.joints[i]
+            kind = j.shortname()
+            if kind in kinds:
+                new_joint = getattr(pin, kinds[kind])()
+            elif kind == "JointModelRevoluteUnboundedUnaligned":
+                jd = j.createData()  # the axis: the angular part of the motion subspace
+                j.calc(jd, np.array([1.0, 0.0]))
+                new_joint = pin.JointModelRevoluteUnaligned(np.asarray(jd.S, dtype=float).reshape(6)[3:].copy())
+            else:
+                new_joint = j
+            jid = out.addJoint(int(model.parents[i]), new_joint, model.jointPlacements[i],
+                               str(model.names[i]))
+            out.appendBodyToJoint(jid, model.inertias[i], pin.SE3.Identity())
+            iv, nv = j.idx_v, j.nv
+            o = out.joints[jid]
+            out.effortLimit[o.idx_v:o.idx_v + nv] = model.effortLimit[iv:iv + nv]
+            out.velocityLimit[o.idx_v:o.idx_v + nv] = model.velocityLimit[iv:iv + nv]
+            out.damping[o.idx_v:o.idx_v + nv] = model.damping[iv:iv + nv]
+            out.friction[o.idx_v:o.idx_v + nv] = model.friction[iv:iv + nv]
+            if o.nq == j.nq:
+                out.lowerPositionLimit[o.idx_q:o.idx_q + o.nq] = \
+                    model.lowerPositionLimit[j.idx_q:j.idx_q + j.nq]
+                out.upperPositionLimit[o.idx_q:o.idx_q + o.nq] = \
+                    model.upperPositionLimit[j.idx_q:j.idx_q + j.nq]
+            else:  # a continuous joint has no position limit
+                out.lowerPositionLimit[o.idx_q] = -np.inf
+                out.upperPositionLimit[o.idx_q] = np.inf
+        for f in list(model.frames)[1:]:  # in order, so parent frame indices hold
+            out.addFrame(pin.Frame(f), False)
+        return out
+
+    @staticmethod
     def _check_joints(model: Any) -> None:
         if model.nv < 1:
             raise ConfigError("model", model.name, "a model with at least one joint")
@@ -244,8 +293,8 @@ class PinocchioPlant(PlantBase):
             if j.nq != 1 or j.nv != 1:
                 raise ConfigError(
                     f"model.joints[{model.names[i]}]", j.shortname(),
-                    "1-DOF joints with nq == nv == 1 (revolute or prismatic; not "
-                    "continuous, spherical, planar or free-flyer joints)")
+                    "1-DOF joints (revolute, continuous or prismatic; not "
+                    "spherical, planar or free-flyer joints)")
 
     @classmethod
     def from_urdf(
