@@ -26,6 +26,7 @@ COMMANDS = [
     "nsmc.experiments.any_arm_study",
     "nsmc.experiments.claims_study",
     "nsmc.experiments.suite",
+    "nsmc.identify.cli",
     "nsmc.deploy.export_cli",
     "nsmc.deploy.robot_sim",
     "nsmc.deploy.serve",

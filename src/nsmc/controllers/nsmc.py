@@ -1065,6 +1065,11 @@ def recommended_sizing(plant: Any, reference: Any = None,
 NN1_UEQ_MARGIN = 3.0
 #: with an identification, (37)'s g1 scaled by the smallest loop-gain factor
 NN2_RATE_BY_GAIN = True
+#: with an identification, K's off-diagonal limits within this fraction of the row's
+#: K_max,jj
+OFFDIAG_FRACTION = 0.005
+#: with an identification, K's diagonal no more than tau_max - U_max
+TORQUE_ROOM = False
 NN1_SCALE_FLOOR = 0.1
 
 
@@ -1096,10 +1101,14 @@ def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
     K0[d] *= f
     Kmin[d] = np.minimum(Kmin[d] * f, K0[d])
     Kmax[d] *= f
-    Kmax[off] *= np.repeat(f, m).reshape(m, m)[off]
-    Kmin[off] *= np.repeat(f, m).reshape(m, m)[off]
     f2 = slope_factor(H_SLOPE * Gvmax * Kmax[d], ident, Ts, LOOP_GAIN_LIMIT)
     Kmax[d] = np.maximum(Kmax[d] * f2, K0[d])
+    # the off-diagonal limits (the paper's +-1 N m) no more than OFFDIAG_FRACTION of
+    # their row's K_max: +-1 N m beside a light joint's K_jj of 0.02 N m would let the
+    # other joints' S drive it (on the paper arm, 0.005 x 200 N m = 1 N m: unchanged)
+    row = np.repeat(OFFDIAG_FRACTION * Kmax[d], m).reshape(m, m)
+    Kmax[off] = np.minimum(Kmax[off], row[off])
+    Kmin[off] = np.maximum(Kmin[off], -row[off])
     # where K_max alone cannot hold it (K_max = K_init), G_v's upper limit does
     Gmax = np.array(out.get("G_max", PAPER_G_MAX), dtype=float)
     f3 = slope_factor(H_SLOPE * Gvmax * Kmax[d], ident, Ts, LOOP_GAIN_LIMIT)
@@ -1117,6 +1126,16 @@ def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
         U = np.clip(NN1_UEQ_MARGIN * np.asarray(ident.ueq_peak, float),
                     NN1_SCALE_FLOOR * tau, NN1_SCALE_FRACTION * tau)
         out["U_max"] = U
+        if TORQUE_ROOM:
+            # U = U_eq_hat + U_c within tau_max: what NN1 may output leaves K the rest,
+            # so a saturated actuator does not keep feeding NN1 an error it cannot remove
+            room = np.maximum(tau - U, NN1_SCALE_FLOOR * tau)
+            K0 = out["K_init"]
+            Kmax = out["K_max"]
+            Kmin = out["K_min"]
+            K0[d] = np.minimum(K0[d], room)
+            Kmax[d] = np.maximum(np.minimum(Kmax[d], room), K0[d])
+            Kmin[d] = np.minimum(Kmin[d], K0[d])
     return out
 
 

@@ -276,11 +276,25 @@ def _plant_field(field: str, key: str) -> Iterator[None]:
         raise ConfigError(key, exc.value, exc.allowed) from None
 
 
-def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = None) -> Any:
+def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = None,
+                base: Path | None = None) -> Any:
     """The controller of a config: a registered preset (``kind``) built for the plant,
-    with the config's other keys as hyperparameters."""
+    with the config's other keys as hyperparameters; ``identification`` (the path of
+    an ``nsmc identify`` JSON, relative to the config's folder) sizes it from what the
+    arm showed."""
     cfg = dict(cfg)
     kind = cfg.pop("kind", "nsmc")
+    ident = cfg.pop("identification", None)
+    if ident is not None:
+        from ..identify.result import as_identification
+
+        if not isinstance(ident, str):
+            raise ConfigError("controller.identification", ident,
+                              "the path of an identification JSON (nsmc identify)")
+        path = Path(ident)
+        if base is not None and not path.is_absolute():
+            path = base / path
+        ident = as_identification(str(path), int(plant.n_joints), "controller.identification")
     p = preset(kind)  # ConfigError listing the registered kinds
     m = int(plant.n_joints)
     if "nominal_scale" in cfg and p.needs_model:
@@ -306,7 +320,8 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
                 raise ConfigError(f"controller.{k}", v,
                                   "numbers: a list, or a list of equal-length rows") from None
     try:
-        c = build_controller(kind, plant, Ts, reference=reference, **cfg)
+        c = build_controller(kind, plant, Ts, reference=reference, identification=ident,
+                             **cfg)
         c.reset(0)  # validates hyperparameters now, with field names
     except ConfigError as exc:
         # a controller names its fields "<its name>.<field>"; a config calls them
@@ -438,7 +453,7 @@ def scenario_from_dict(cfg: dict[str, Any], base: Path = Path("."),
     reference = reference_from_dict(ref_cfg, n_joints=m)
     if int(reference.n_joints) != m:
         raise ConfigError("reference", ref_cfg, f"a reference for {m} joints")
-    controller = _controller(cfg.get("controller", {}), plant, options.Ts, reference)
+    controller = _controller(cfg.get("controller", {}), plant, options.Ts, reference, base)
     Ts = controller.get_params().get("Ts")
     if Ts is not None and not (isinstance(Ts, int | float) and not isinstance(Ts, bool)
                                and abs(Ts - options.Ts) <= 1e-12 * options.Ts):
