@@ -8,8 +8,8 @@ the simulator, its sensor model included: :func:`identify`) and on a robot throu
 1. **probe** (the start pose; nothing is known yet): open loop, a pseudo-random
    binary torque per joint whose amplitude starts at 1e-4 tau_max and doubles every
    four samples until the joint visibly answers (its velocity increment changes by
-   ``visible`` rad/s in one sample, which a steady drift such as gravity does not do)
-   or 2 % of tau_max; it ends early once any joint has moved
+   ``visible`` rad/s in one sample, which a steady drift such as gravity does not do,
+   and by 3x what the first samples' noise did) or PROBE_MAX (5 %) of tau_max; it ends early once any joint has moved
    ``probe_travel`` rad. Least squares of the velocity increments on the torques gives
    a first M^-1 (from above: its estimate plus three standard errors, so the servo
    below is sized on the safe side) and the drift at rest (gravity).
@@ -47,6 +47,11 @@ from .result import Identification
 #: torque lags in the regression: the response of a sensed velocity (lag 0), a
 #: differenced one (lags 0, 1) and of either with a one-sample delay (lags 1, 2)
 LAGS = 3
+#: the probe's first samples, at its tiny first amplitude, measure what sensor noise
+#: alone does to the velocity's second difference (a joint answers only above 3x that)
+NOISE_SAMPLES = 12
+#: the probe's largest amplitude, as a fraction of tau_max
+PROBE_MAX = 0.05
 
 
 class IdentificationError(Exception):
@@ -86,11 +91,11 @@ class ExperimentSettings:
     """
 
     poses: int = 5
-    probe_time: float = 0.15
+    probe_time: float = 0.3
     excite_time: float = 1.2
     move_time: float = 0.8
     move_speed: float = 0.5
-    probe_travel: float = 0.02
+    probe_travel: float = 0.08
     visible: float = 0.02
     envelope: float = 0.25
     max_velocity: float = 20.0
@@ -189,6 +194,7 @@ class Program:
         self._integral = np.zeros(m)
         self._amp = 1e-4 * tau
         self._answered = np.zeros(m, dtype=bool)
+        self._d2_noise = np.zeros(m)
         self.A_servo: np.ndarray | None = None
         self.g_servo = np.zeros(m)
         self.noise_dq = np.zeros(m)
@@ -263,10 +269,14 @@ class Program:
                 if kk >= 2:  # the change of the velocity increment: a steady drift
                     # (gravity) has none, a torque flip gives about 2 b amp Ts
                     d2 = dq - 2 * self.log_dq[k - 1] + self.log_dq[k - 2]
-                    self._answered |= np.abs(d2) > st.visible
+                    if kk < NOISE_SAMPLES:  # the tiny first amplitude: what noise does
+                        self._d2_noise = np.maximum(self._d2_noise, np.abs(d2))
+                    else:
+                        self._answered |= np.abs(d2) > np.maximum(
+                            st.visible, 3.0 * self._d2_noise)
                 if kk > 0 and kk % 4 == 0:
                     grow = ~self._answered
-                    self._amp[grow] = np.minimum(2 * self._amp[grow], 0.02 * self.tau_max[grow])
+                    self._amp[grow] = np.minimum(2 * self._amp[grow], PROBE_MAX * self.tau_max[grow])
                 exc = self._amp * self.rng.choice([-1.0, 1.0], size=self.m)
                 tau[:] = exc
                 if np.any(np.abs(q - self.poses[0]) > st.probe_travel) or kk == n - 1:

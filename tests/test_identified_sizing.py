@@ -1,0 +1,131 @@
+"""Sizing rules that read an identification: the sampled loop gain per sample, slope
+b_max Ts, of every rule's feedback slope within LOOP_GAIN (and LOOP_GAIN_LIMIT at an
+adaptation's upper limits); nothing lowered where the torque-sized gain already is;
+configs and paths; the rules without an identification unchanged."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nsmc.controllers import NSMC, build_controller
+from nsmc.controllers.sizing import LOOP_GAIN, LOOP_GAIN_LIMIT
+from nsmc.identify import from_model
+from nsmc.identify.result import H_SLOPE
+from nsmc.plants.arms import arm
+
+pytest.importorskip("pinocchio")
+
+TOL = 1 + 1e-12
+
+
+@pytest.fixture(scope="module")
+def ur10():
+    from nsmc.experiments.any_arm import preset_from_config
+
+    p = preset_from_config("examples/ur10.toml")
+    plant, ref = p.make_plant(), p.make_reference()
+    return plant, ref, p.Ts, from_model(plant, ref, p.Ts)
+
+
+def _nsmc_gains(c, m):
+    p = c.get_params()
+    d = np.diag_indices(m)
+    return (np.asarray(p["K_init"])[d], np.asarray(p["K_max"])[d],
+            np.diag(np.asarray(p["G_init"])[:, m:]), np.diag(np.asarray(p["G_max"])[:, m:]))
+
+
+@pytest.mark.parametrize("kind", ["nsmc", "nsmc_recommended", "smc_model_free",
+                                  "nsmc_recommended_model_free"])
+def test_nsmc_loop_gain_held(ur10, kind):
+    plant, ref, Ts, ident = ur10
+    m = plant.n_joints
+    before = build_controller(kind, plant, Ts, reference=ref)
+    c = build_controller(kind, plant, Ts, reference=ref, identification=ident)
+    K0, Kmax, Gv0, Gvmax = _nsmc_gains(c, m)
+    assert np.all(ident.loop_gain(H_SLOPE * Gv0 * K0, Ts) <= LOOP_GAIN * TOL)
+    assert np.all(ident.loop_gain(H_SLOPE * Gvmax * Kmax, Ts) <= LOOP_GAIN_LIMIT * TOL)
+    # only lowered: the joints whose torque-sized gain was within the target keep it
+    K0b = _nsmc_gains(before, m)[0]
+    assert np.all(K0 <= K0b)
+    keep = ident.loop_gain(H_SLOPE * Gv0 * K0b, Ts) <= LOOP_GAIN
+    np.testing.assert_array_equal(K0[keep], K0b[keep])
+    assert keep.any() and not keep.all()  # UR10: heavy base joints, light wrists
+    # K's off-diagonal limits within 0.005 K_max,jj of their row
+    Km = np.asarray(c.get_params()["K_max"])
+    off = ~np.eye(m, dtype=bool)
+    assert np.all(np.abs(Km[off]) <= (0.005 * np.repeat(np.diag(Km), m).reshape(m, m))[off]
+                  * TOL)
+
+
+def test_twin_shares_the_identified_gains(ur10):
+    plant, ref, Ts, ident = ur10
+    a = NSMC.recommended(plant, ref, Ts=Ts, identification=ident).get_params()
+    b = NSMC.model_free(plant, ref, Ts=Ts, identification=ident).get_params()
+    for k in ("G_init", "G_min", "G_max", "K_init", "K_min", "K_max"):
+        np.testing.assert_array_equal(a[k], b[k])
+    assert not b["use_nn1"] and not b["adapt_nn2"]
+
+
+@pytest.mark.parametrize("kind, slope", [
+    ("pd", lambda p, m: np.asarray(p["Kd"])),
+    ("slotine_li", lambda p, m: np.asarray(p["K_D"])),
+    ("fel", lambda p, m: np.asarray(p["K_D"])),
+    ("rbf_smc", lambda p, m: np.diag(np.asarray(p["G"])[:, m:]) * (
+        np.asarray(p["K_D"]) + np.asarray(p["K"]) / p["boundary_layer"])),
+])
+def test_baseline_slopes_held(ur10, kind, slope):
+    plant, ref, Ts, ident = ur10
+    m = plant.n_joints
+    c = build_controller(kind, plant, Ts, reference=ref, identification=ident)
+    g = ident.loop_gain(slope(c.get_params(), m), Ts)
+    assert np.all(g <= LOOP_GAIN * TOL)
+    g0 = ident.loop_gain(slope(build_controller(kind, plant, Ts, reference=ref).get_params(),
+                               m), Ts)
+    assert g0.max() > 2  # the torque-sized rule was unstable on the wrist
+    c.reset(0)
+
+
+def test_a_given_key_is_kept(ur10):
+    plant, ref, Ts, ident = ur10
+    c = build_controller("pd", plant, Ts, reference=ref, identification=ident, Kd=3.0)
+    assert c.get_params()["Kd"] == 3.0
+
+
+def test_identification_from_a_path_and_a_config(tmp_path, ur10):
+    from nsmc.experiments.config import load_config
+
+    plant, ref, Ts, ident = ur10
+    f = tmp_path / "ident.json"
+    ident.save(f)
+    c = build_controller("nsmc_recommended", plant, Ts, reference=ref, identification=str(f))
+    d = NSMC.recommended(plant, ref, Ts=Ts, identification=ident).get_params()
+    np.testing.assert_array_equal(c.get_params()["K_init"], d["K_init"])
+    cfg = tmp_path / "ur10.toml"
+    text = open("examples/ur10.toml").read().replace(
+        'kind = "nsmc_recommended"', 'kind = "nsmc_recommended"\nidentification = "ident.json"')
+    cfg.write_text(text)
+    sc = load_config(cfg)
+    np.testing.assert_array_equal(sc.controller.get_params()["K_init"], d["K_init"])
+
+
+def test_paper_arm_without_identification_unchanged():
+    """No identification: the published gains, as before."""
+    from nsmc.controllers.paper_values import PAPER_K_INIT, PAPER_K_MAX
+
+    plant = arm("paper").make_plant()
+    p = build_controller("nsmc", plant, 0.002, identification=None).get_params()
+    np.testing.assert_array_equal(p["K_init"], PAPER_K_INIT)
+    np.testing.assert_array_equal(p["K_max"], PAPER_K_MAX)
+
+
+def test_paper_arm_with_identification():
+    """The paper arm's base joint is inside the target (0.13 per sample) and keeps its
+    published K; the elbow (1.08 per sample) is lowered to the target."""
+    p = arm("paper")
+    plant, ref = p.make_plant(), p.make_reference()
+    ident = from_model(plant, ref, p.Ts)
+    c = NSMC.paper(plant, identification=ident, Ts=p.Ts)
+    K0 = np.diag(np.asarray(c.get_params()["K_init"]))
+    assert K0[0] == 400.0
+    np.testing.assert_allclose(ident.loop_gain(H_SLOPE * K0, p.Ts)[1], LOOP_GAIN, rtol=1e-12)
