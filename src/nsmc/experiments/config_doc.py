@@ -56,7 +56,12 @@ def render() -> str:
           "presets also take `nominal_scale`). The values listed are the constructor's "
           "defaults; each preset replaces some of them by its sizing rule, from the "
           "plant's torque limits, the reference and Ts (the class's `build_for`, the "
-          "pages of docs/baselines/), unless the config gives them.", ""]
+          "pages of docs/baselines/), unless the config gives them.", "",
+          "Every preset also takes `identification = \"ident.json\"`: the JSON written "
+          "by `nsmc identify` (a path relative to the config's folder). The sizing rule "
+          "then also reads what the arm showed: its control effectiveness b = (M^-1)_jj, "
+          "so the sampled loop's gain per sample stays bounded (docs/identification.md).",
+          ""]
     for name, p in presets().items():
         if not (_ours(p.cls) and _ours(p.build)):
             continue
