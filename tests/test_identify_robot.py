@@ -11,7 +11,6 @@ import sys
 import time
 
 import numpy as np
-import pytest
 
 from nsmc.deploy.udp_bridge import UdpRobot
 from nsmc.experiments.config import load_config

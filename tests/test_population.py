@@ -46,7 +46,6 @@ def test_ranges_and_feasibility(arms):
         assert np.all(ratio <= 1.0 / TORQUE_MARGIN[0] + 0.02), (p.name, ratio)
         assert np.all(ratio >= 1.0 / TORQUE_MARGIN[1] - 0.02), (p.name, ratio)
         assert p.Ts in (0.001, 0.002) and p.period > 0
-        plant = p.make_plant()
         q = p.make_reference().evaluate(np.linspace(0, p.period, 50))[0]
         assert np.all(np.abs(q) <= np.pi)  # inside the joint limits
 

@@ -1090,6 +1090,7 @@ def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
     out = dict(kw)
     m = int(out.get("n_joints", identification.n_joints))
     ident = as_identification(identification, m)
+    assert ident is not None
     K0 = np.array(out["K_init"], dtype=float)
     Kmin = np.array(out["K_min"], dtype=float)
     Kmax = np.array(out["K_max"], dtype=float)

@@ -115,6 +115,11 @@ class PaperScenario:
         Natural frequency of the PD baseline's joint poles, rad/s.
     seed : int
         Seed of the controllers' initial learned state (NN1 weights).
+    identify : {"none", "model"}
+        Size the recommended NSMC, its twin and the registered baselines from the paper
+        arm's identification read off its model (docs/identification.md); "none": the
+        rules without one. The faithful form and the paper's own comparison set keep
+        their published values either way.
     """
 
     duration: float = DEFAULT_DURATION
@@ -125,9 +130,12 @@ class PaperScenario:
     payload_mass: float = 2.0
     pd_bandwidth: float = 20.0
     seed: int = 0
+    identify: str = "none"
 
     def __post_init__(self) -> None:
         period = self.period
+        if self.identify not in ("none", "model"):
+            raise ConfigError("identify", self.identify, "one of ('none', 'model')")
         if not (math.isfinite(self.duration) and self.duration >= 2 * period):
             raise ConfigError("duration", self.duration,
                               f"a duration >= {2 * period:g} s (two reference periods)")
@@ -188,13 +196,25 @@ class PaperScenario:
             return NSMC.paper(Ts=self.Ts, **MODEL_FREE)
         if name == "nsmc":
             return NSMC.paper(Ts=self.Ts)
+        ident = self.identification()
         if name == "nsmc_recommended":
-            return NSMC.recommended(self.plant(), self.reference(), Ts=self.Ts)
+            return NSMC.recommended(self.plant(), self.reference(), Ts=self.Ts,
+                                    identification=ident)
         if name == "nsmc_recommended_model_free":
-            return NSMC.model_free(self.plant(), self.reference(), Ts=self.Ts)
+            return NSMC.model_free(self.plant(), self.reference(), Ts=self.Ts,
+                                   identification=ident)
         if name in presets():  # any other registered controller, by its own sizing rule
-            return build_controller(name, self.plant(), self.Ts, reference=self.reference())
+            return build_controller(name, self.plant(), self.Ts, reference=self.reference(),
+                                    identification=ident)
         raise ConfigError("controller", name, f"one of {', '.join(controller_names())}")
+
+    def identification(self) -> Any:
+        """The paper arm's identification from its model, or None (``identify``)."""
+        if self.identify == "none":
+            return None
+        from ..identify import from_model
+
+        return from_model(self.plant(), self.reference(), self.Ts, options=self.options())
 
     def final_window(self) -> tuple[float, float]:
         """The last full reference cycle [t0, t1), s (:func:`nsmc.trajectories.final_cycle`)."""
@@ -214,6 +234,8 @@ class PaperScenario:
     def to_dict(self) -> dict[str, Any]:
         """Every parameter, JSON-serialisable (including the controllers' hyperparameters)."""
         d: dict[str, Any] = asdict(self)
+        if self.identify == "none":  # the records of runs without one stay as they were
+            del d["identify"]
         d["initial_error"] = list(self.initial_error)
         d["period"] = self.period
         d["change_time"] = self.change_time

@@ -88,7 +88,8 @@ def scenario_from_args(args: argparse.Namespace) -> PaperScenario:
         raise ConfigError("--seed", args.seed, "an integer >= 0")
     if not (math.isfinite(args.nominal_scale) and args.nominal_scale > 0):
         raise ConfigError("--nominal-scale", args.nominal_scale, "a number > 0")
-    return PaperScenario(duration=duration, seed=args.seed, nominal_scale=args.nominal_scale)
+    return PaperScenario(duration=duration, seed=args.seed, nominal_scale=args.nominal_scale,
+                         identify=args.identify)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -141,6 +142,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--nominal-scale", metavar="F", type=float, default=1.0,
                    help="the model-based controllers' nominal arm is the true arm with "
                         "inertia and friction scaled by F (default 1: exact model)")
+    p.add_argument("--identify", choices=("none", "model"), default="none",
+                   help="size the recommended NSMC, its twin and the baselines from the "
+                        "arm's identification (its model); the faithful form keeps the "
+                        "published values (default %(default)s)")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (nor the note that kernels are being compiled)")
     p.set_defaults(func=_run)

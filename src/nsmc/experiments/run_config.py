@@ -82,6 +82,26 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_main)
 
 
+def task_warnings(sc: Scenario, config: str | Path) -> list[str]:
+    """``nsmc check``'s warnings for the scenario (its identification if the config
+    names one, else the plant's model; none for a plant without a model)."""
+    from ..identify.cli import check_lines
+    from ..identify.result import load_identification
+
+    given = sc.config.get("controller", {}).get("identification")
+    ident = None
+    if isinstance(given, str):
+        p = Path(given)
+        ident = load_identification(p if p.is_absolute() else Path(config).parent / p,
+                                    "controller.identification")
+    if ident is None and getattr(sc.plant, "mass_matrix", None) is None:
+        return []
+    lines = check_lines(sc, ident)
+    if ident is not None:  # the controller was sized from it: the loop gain is held
+        lines = [x for x in lines if not x.startswith("sample time:")]
+    return lines
+
+
 def _main(args: argparse.Namespace) -> int:
     from .config import read_toml
 
@@ -94,6 +114,8 @@ def _main(args: argparse.Namespace) -> int:
         raise ConfigError("--out", str(out), "a folder")
     # the run's size is refused before the note on compiling, so bad input stays one line
     run_samples(sc.duration, sc.options, int(sc.plant.n_joints))
+    for line in task_warnings(sc, args.config):
+        print(f"nsmc run: warning: {line}", file=sys.stderr)
     if not args.no_progress:
         say_if_compiling([(sc.plant, sc.controller)])
     doc = run_scenario(sc, out, progress=not args.no_progress)

@@ -31,6 +31,7 @@ class _ProgramStep(Controller):
     measured q, q' and answers with a torque)."""
 
     name = "identification"
+    program: Any
 
     def __init__(self, *, n_joints: int = 2, program: Any = None) -> None:
         self._store(n_joints=n_joints, program=program)

@@ -56,10 +56,10 @@ def check_lines(sc: Any, ident: Identification | None) -> list[str]:
         qd, dqd, ddqd = reference_samples(ref)
         need = np.abs(np.array([inverse_dynamics(plant, qd[k], dqd[k], ddqd[k])
                                 for k in range(qd.shape[0])])).max(axis=0)
-        for j in np.flatnonzero(need > tau):
+        for j in map(int, np.flatnonzero(need > tau)):
             out.append(f"infeasible: {names[j]} needs {need[j]:.4g} N m along the reference, "
                        f"beyond its limit {tau[j]:.4g} N m")
-        for j in np.flatnonzero((need <= tau) & (need > 0.8 * tau)):
+        for j in map(int, np.flatnonzero((need <= tau) & (need > 0.8 * tau))):
             out.append(f"tight: {names[j]} needs {need[j]:.4g} N m along the reference, "
                        f"{100 * need[j] / tau[j]:.0f} % of its limit (little left for "
                        "feedback)")
@@ -88,7 +88,7 @@ def check_lines(sc: Any, ident: Identification | None) -> list[str]:
                            "chattering without an identification")
         ripple = ident.slope_limit(LOOP_GAIN, Ts) * np.asarray(ident.noise_dq, float)
         ripple = np.minimum(ripple, TORQUE_SIZED_SLOPE * tau * np.asarray(ident.noise_dq))
-        for j in np.flatnonzero(ripple > 0.05 * tau):
+        for j in map(int, np.flatnonzero(ripple > 0.05 * tau)):
             out.append(f"noise: {names[j]}'s velocity noise {ident.noise_dq[j]:.3g} rad/s "
                        f"makes a torque ripple of about {ripple[j]:.3g} N m "
                        f"({100 * ripple[j] / tau[j]:.0f} % of its limit) through the "

@@ -9,14 +9,16 @@ the simulator, its sensor model included: :func:`identify`) and on a robot throu
    binary torque per joint whose amplitude starts at 1e-4 tau_max and doubles every
    four samples until the joint visibly answers (its velocity increment changes by
    ``visible`` rad/s in one sample, which a steady drift such as gravity does not do,
-   and by 3x what the first samples' noise did) or PROBE_MAX (5 %) of tau_max; it ends early once any joint has moved
-   ``probe_travel`` rad. Least squares of the velocity increments on the torques gives
+   and by 3x what the first samples' noise did) or PROBE_MAX (5 %) of tau_max; it ends
+   early once any joint has moved ``probe_travel`` rad. Least squares of the velocity
+   increments on the torques gives
    a first M^-1 (from above: its estimate plus three standard errors, so the servo
    below is sized on the safe side) and the drift at rest (gravity).
 2. **excite** (each pose): a slow PD + integral servo sized from that estimate (its
    sampled loop gain per sample ``servo_gain``, 0.2 on an upper bound of b: 10x inside
-   the stability bound of 2) holds the pose and swings every joint slowly about it (``swing`` rad) while
-   the binary excitation, sized above the measured velocity noise and inside the
+   the stability bound of 2) holds the pose and swings every joint slowly about it
+   (``swing`` rad) while the binary excitation, sized above the measured velocity
+   noise and inside the
    envelope, is added. Instrumental-variable regression (the excitation is the
    instrument, so the servo's response to sensor noise does not bias the estimate) of
    the velocity increments and of the position second differences on three lags of
@@ -106,8 +108,8 @@ class ExperimentSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("probe_time", "excite_time", "move_time", "move_speed", "probe_travel", "visible",
-                     "envelope", "max_velocity", "servo_gain", "excite_travel"):
+        for name in ("probe_time", "excite_time", "move_time", "move_speed", "probe_travel",
+                     "visible", "envelope", "max_velocity", "servo_gain", "excite_travel"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"identify.{name}", v, "a finite number > 0")
@@ -276,7 +278,8 @@ class Program:
                             st.visible, 3.0 * self._d2_noise)
                 if kk > 0 and kk % 4 == 0:
                     grow = ~self._answered
-                    self._amp[grow] = np.minimum(2 * self._amp[grow], PROBE_MAX * self.tau_max[grow])
+                    self._amp[grow] = np.minimum(2 * self._amp[grow],
+                                                 PROBE_MAX * self.tau_max[grow])
                 exc = self._amp * self.rng.choice([-1.0, 1.0], size=self.m)
                 tau[:] = exc
                 if np.any(np.abs(q - self.poses[0]) > st.probe_travel) or kk == n - 1:
@@ -381,7 +384,7 @@ class Program:
         off = ~np.eye(m, dtype=bool)
         A[off] = 0.0  # the servo needs only a diagonal upper bound
         self.A_servo = A
-        self._M_servo = np.diag(1.0 / np.diag(A))
+        self._M_servo: np.ndarray = np.diag(1.0 / np.diag(A))
         # the drift at rest is -M^-1 g: g from the fitted b (the bound would shrink it)
         b_g = np.where(b_fit > 0, b_fit, np.diag(A))
         self.g_servo = -c / b_g
@@ -447,12 +450,12 @@ class Program:
         if np.all(d > 0) and np.all(np.isfinite(A)):
             # the next pose's servo from this pose's estimate (an upper bound of b)
             # (x 1.5 for the change of b between poses)
-            self.A_servo = np.diag(1.5 * (d + 3.0 * A_se))
+            self.A_servo = np.diag(1.5 * (d + 3.0 * A_se)).astype(float)
             try:
                 M = np.linalg.inv(A)
             except np.linalg.LinAlgError:
                 M = np.diag(1.0 / d)
-            self._M_servo = M
+            self._M_servo = np.asarray(M, dtype=float)
             self.g_servo = -M @ c
             self.noise_dq = np.maximum(ndq, 0.0)
 

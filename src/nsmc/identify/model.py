@@ -42,7 +42,8 @@ def reference_samples(reference: Any, samples: int = 400
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """q_d, q_d', q_d'' at ``samples`` instants over one span."""
     t = np.arange(samples) * (reference_span(reference) / samples)
-    return tuple(np.atleast_2d(np.asarray(a, dtype=float)) for a in reference.evaluate(t))
+    q, dq, ddq = (np.atleast_2d(np.asarray(a, dtype=float)) for a in reference.evaluate(t))
+    return q, dq, ddq
 
 
 def inverse_dynamics(plant: Any, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray

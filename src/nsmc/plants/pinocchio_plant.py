@@ -260,7 +260,8 @@ class PinocchioPlant(PlantBase):
             elif kind == "JointModelRevoluteUnboundedUnaligned":
                 jd = j.createData()  # the axis: the angular part of the motion subspace
                 j.calc(jd, np.array([1.0, 0.0]))
-                new_joint = pin.JointModelRevoluteUnaligned(np.asarray(jd.S, dtype=float).reshape(6)[3:].copy())
+                axis = np.asarray(jd.S, dtype=float).reshape(6)[3:].copy()
+                new_joint = pin.JointModelRevoluteUnaligned(axis)
             else:
                 new_joint = j
             jid = out.addJoint(int(model.parents[i]), new_joint, model.jointPlacements[i],

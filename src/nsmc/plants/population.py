@@ -159,7 +159,8 @@ def population(n: int, seed: int = 0) -> list[ArmPreset]:
 def describe(preset: ArmPreset) -> dict[str, Any]:
     """What a table of worst arms shows of a generated arm: joints, Ts, the range of
     its b = (M^-1)_jj over the reference, gravity, torque limits."""
-    plant, ref = preset.make_plant(), preset.make_reference()
+    plant: Any = preset.make_plant()
+    ref = preset.make_reference()
     t = np.linspace(0, preset.period, 20, endpoint=False)
     q = ref.evaluate(t)[0]
     b = np.array([np.diag(np.linalg.inv(plant.mass_matrix(x))) for x in q])
