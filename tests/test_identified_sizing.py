@@ -5,6 +5,8 @@ configs and paths; the rules without an identification unchanged."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -17,13 +19,14 @@ from nsmc.plants.arms import arm
 pytest.importorskip("pinocchio")
 
 TOL = 1 + 1e-12
+UR10 = Path(__file__).resolve().parents[1] / "examples" / "ur10.toml"
 
 
 @pytest.fixture(scope="module")
 def ur10():
     from nsmc.experiments.any_arm import preset_from_config
 
-    p = preset_from_config("examples/ur10.toml")
+    p = preset_from_config(UR10)
     plant, ref = p.make_plant(), p.make_reference()
     return plant, ref, p.Ts, from_model(plant, ref, p.Ts)
 
@@ -90,6 +93,23 @@ def test_a_given_key_is_kept(ur10):
     plant, ref, Ts, ident = ur10
     c = build_controller("pd", plant, Ts, reference=ref, identification=ident, Kd=3.0)
     assert c.get_params()["Kd"] == 3.0
+    # the key not given is still held: Kp scaled by the factor that holds the given Kd
+    kp0 = build_controller("pd", plant, Ts, reference=ref).get_params()["Kp"]
+    f = np.minimum(1.0, LOOP_GAIN / ident.loop_gain(np.full(plant.n_joints, 3.0), Ts))
+    np.testing.assert_allclose(c.get_params()["Kp"], kp0 * f, rtol=1e-12)
+    assert np.any(f < 1)
+
+
+def test_adaptive_smc_held_at_its_largest_gain(ur10):
+    plant, ref, Ts, ident = ur10
+    m = plant.n_joints
+    c = build_controller("adaptive_smc", plant, Ts, reference=ref, identification=ident)
+    p = c.get_params()
+    G = np.asarray(p["G"] if p["G"] is not None else np.hstack([20 * np.eye(m), np.eye(m)]))
+    slope = np.diag(G[:, m:]) * np.asarray(p["K_max"]) / np.asarray(p["eps"])
+    assert np.all(ident.loop_gain(slope, Ts) <= LOOP_GAIN_LIMIT * TOL)
+    assert np.all(np.asarray(p["K_init"]) <= np.asarray(p["K_max"]))
+    c.reset(0)
 
 
 def test_identification_from_a_path_and_a_config(tmp_path, ur10):
@@ -102,7 +122,7 @@ def test_identification_from_a_path_and_a_config(tmp_path, ur10):
     d = NSMC.recommended(plant, ref, Ts=Ts, identification=ident).get_params()
     np.testing.assert_array_equal(c.get_params()["K_init"], d["K_init"])
     cfg = tmp_path / "ur10.toml"
-    text = open("examples/ur10.toml").read().replace(
+    text = UR10.read_text().replace(
         'kind = "nsmc_recommended"', 'kind = "nsmc_recommended"\nidentification = "ident.json"')
     cfg.write_text(text)
     sc = load_config(cfg)

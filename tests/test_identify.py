@@ -86,13 +86,15 @@ def test_missing_file_and_wrong_arm(tmp_path, paper):
 
 
 # --- the experiment against the model -----------------------------------------------------
-@pytest.mark.parametrize("name, b_tol, ueq_tol", [
-    ("slotine_li", 0.03, 0.25), ("pelican", 0.03, 0.25), ("lewis", 0.1, 0.25),
-    ("paper", 0.08, None)])
-def test_experiment_meets_the_model(name, b_tol, ueq_tol):
+@pytest.mark.parametrize("name, b_tol, g_tol, ueq_tol", [
+    ("slotine_li", 0.03, 0.02, 0.25), ("pelican", 0.03, 0.02, 0.25),
+    ("lewis", 0.1, 0.03, 0.25), ("paper", 0.08, 0.02, None)])
+def test_experiment_meets_the_model(name, b_tol, g_tol, ueq_tol):
     """b = (M^-1)_jj at every pose within b_tol (the paper arm's Karnopp stiction at
     velocity reversals biases its b low by up to 6 %; the Lewis arm's gravity moves b
-    3x over its poses), the static torque within 2 % of tau_max, the equivalent-control
+    3x over its poses), the static torque within g_tol of tau_max (-M c: M's error
+    carries into it; on the Lewis arm, whose gravity torque is up to 47 % of tau_max, b's
+    8 % at one pose gives 2.6 %), the equivalent-control
     peak within ueq_tol (Coriolis terms are not identified; on the paper arm the
     stiction also biases the friction estimates, and with them that peak, by up to 70 %,
     so it is not held there)."""
@@ -103,7 +105,7 @@ def test_experiment_meets_the_model(name, b_tol, ueq_tol):
     assert e.source == "experiment"
     np.testing.assert_allclose(e.b, mo.b, rtol=b_tol)
     tau = np.asarray(plant.tau_max)
-    assert np.all(np.abs(np.asarray(e.static_torque) - mo.static_torque) <= 0.02 * tau)
+    assert np.all(np.abs(np.asarray(e.static_torque) - mo.static_torque) <= g_tol * tau)
     if ueq_tol is not None:
         np.testing.assert_allclose(e.ueq_peak, mo.ueq_peak, rtol=ueq_tol)
 

@@ -14,6 +14,7 @@ from typing import NoReturn
 
 from . import __version__
 from .errors import ConfigError
+from .identify.experiment import IdentificationError
 
 # modules providing register(subparsers)
 COMMANDS = [
@@ -68,6 +69,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"nsmc: error: {exc}", file=sys.stderr)
         return 2
+    except IdentificationError as exc:  # the arm left the experiment's envelope
+        print(f"nsmc: {exc}", file=sys.stderr)
+        return 1
     except OSError as exc:  # an output folder not writable, a path through a file, ...
         where = exc.filename if exc.filename is not None else ""
         print(f"nsmc: error: {where}: {exc.strerror or exc}", file=sys.stderr)

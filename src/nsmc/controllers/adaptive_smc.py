@@ -206,6 +206,9 @@ class AdaptiveSMC(Controller):
         K_max = (np.broadcast_to(np.asarray(self.K_max, float), (m,)) if self.K_max is not None
                  else np.full(m, np.inf))
         top = np.where(np.isfinite(K_max), K_max, np.asarray(identification.tau_max, float))
+        if not np.all(np.isfinite(top)):  # no limit to hold: nothing to scale
+            return {}
+        # (an unset K_max becomes tau_max: no torque beyond the limit helps)
         f = slope_factor(Gv * top / eps, identification, Ts, LOOP_GAIN_LIMIT)
         K_max = top * f
         return {"K_max": K_max, "K_init": np.minimum(K_init, K_max),

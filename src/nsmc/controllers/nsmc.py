@@ -684,10 +684,12 @@ class NSMC(Controller):
         ``identification`` K is held to the sampled loop gain of
         :func:`identified_gains` (a deviation beside the printed form).
         """
-        kw = faithful_sizing(plant, overrides) if plant is not None else {}
         if identification is not None:
-            kw = identified_gains(kw, identification, overrides.get("Ts", PAPER_TS),
-                                  scale_nn1=False)
+            base = plant if plant is not None else _PaperArmLimits()
+            kw = identified_gains(faithful_sizing(base, overrides), identification,
+                                  overrides.get("Ts", PAPER_TS), scale_nn1=False)
+        else:
+            kw = faithful_sizing(plant, overrides) if plant is not None else {}
         kw.update(overrides)
         return cls(**kw)
 
@@ -1052,8 +1054,12 @@ def recommended_sizing(plant: Any, reference: Any = None,
         vmax = np.maximum(np.broadcast_to(np.asarray(b.dq, float), (m,)), INPUT_MAX_FLOOR[1])
         kw["input_max"] = np.concatenate([qmax, vmax, qmax, vmax])
     if identification is not None:
-        Ts = float((given or {}).get("Ts", identification.Ts))
-        kw = identified_gains(kw, identification, Ts)
+        from ..identify.result import as_identification
+
+        ident = as_identification(identification, m)
+        assert ident is not None
+        Ts = float((given or {}).get("Ts", ident.Ts))
+        kw = identified_gains(kw, ident, Ts)
     return kw
 
 
@@ -1063,13 +1069,9 @@ def recommended_sizing(plant: Any, reference: Any = None,
 #: the Lewis arm's 0.49) without a scale that lets NN1's output run to most of the
 #: torque limit on a joint that needs a tenth of it
 NN1_UEQ_MARGIN = 3.0
-#: with an identification, (37)'s g1 scaled by the smallest loop-gain factor
-NN2_RATE_BY_GAIN = True
 #: with an identification, K's off-diagonal limits within this fraction of the row's
 #: K_max,jj
 OFFDIAG_FRACTION = 0.005
-#: with an identification, K's diagonal no more than tau_max - U_max
-TORQUE_ROOM = False
 NN1_SCALE_FLOOR = 0.1
 
 
@@ -1081,14 +1083,16 @@ def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
     and h'(0) = 1/2: K_init,jj is scaled so that h'(0) G_v,init,jj K_init,jj b_j Ts <=
     :data:`~nsmc.controllers.sizing.LOOP_GAIN` (it is only ever lowered), K_min,jj and
     row j's off-diagonal limits by the same factor, and K_max,jj further so that the
-    same figure at G_v,max and K_max stays <= LOOP_GAIN_LIMIT (not below K_init,jj).
-    With ``scale_nn1``, NN1's U_max = NN1_UEQ_MARGIN x the identified equivalent
+    same figure at G_v,max and K_max stays <= LOOP_GAIN_LIMIT (not below K_init,jj),
+    G_v's upper limit too where K_max alone cannot; row j's off-diagonal limits within
+    OFFDIAG_FRACTION x K_max,jj; (37)'s g1 scaled by the smallest factor. With
+    ``scale_nn1``, NN1's U_max = NN1_UEQ_MARGIN x the identified equivalent
     control's peak, within [NN1_SCALE_FLOOR, NN1_SCALE_FRACTION] x tau_max."""
     from ..identify.result import H_SLOPE, as_identification
     from .sizing import LOOP_GAIN, LOOP_GAIN_LIMIT, slope_factor
 
     out = dict(kw)
-    m = int(out.get("n_joints", identification.n_joints))
+    m = int(out["n_joints"])
     ident = as_identification(identification, m)
     assert ident is not None
     K0 = np.array(out["K_init"], dtype=float)
@@ -1115,28 +1119,17 @@ def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
     f3 = slope_factor(H_SLOPE * Gvmax * Kmax[d], ident, Ts, LOOP_GAIN_LIMIT)
     Gmax[d[0], m + d[1]] = np.maximum(Gvmax * f3, Gv0)
     out.update(K_init=K0, K_min=Kmin, K_max=Kmax, G_max=Gmax)
-    if NN2_RATE_BY_GAIN:
-        # (37)'s first term moves K by g1 S Int h dt, N m whatever K's scale: on a joint
-        # whose K was lowered by f its relative rate grows by 1/f. g1 scales with the
-        # smallest f (gammas are one set for all joints), so no joint's K runs away.
-        g = np.array(out.get("gammas", PAPER_GAMMAS), dtype=float)
-        g[0] *= float(np.min(f))
-        out["gammas"] = g
+    # (37)'s first term moves K by g1 S Int h dt, N m whatever K's scale: on a joint
+    # whose K was lowered by f its relative rate grows by 1/f. g1 scales with the
+    # smallest f (gammas are one set for all joints), so no joint's K runs away.
+    g = np.array(out.get("gammas", PAPER_GAMMAS), dtype=float)
+    g[0] *= float(np.min(f))
+    out["gammas"] = g
     if scale_nn1:
         tau = np.asarray(ident.tau_max, float)
         U = np.clip(NN1_UEQ_MARGIN * np.asarray(ident.ueq_peak, float),
                     NN1_SCALE_FLOOR * tau, NN1_SCALE_FRACTION * tau)
         out["U_max"] = U
-        if TORQUE_ROOM:
-            # U = U_eq_hat + U_c within tau_max: what NN1 may output leaves K the rest,
-            # so a saturated actuator does not keep feeding NN1 an error it cannot remove
-            room = np.maximum(tau - U, NN1_SCALE_FLOOR * tau)
-            K0 = out["K_init"]
-            Kmax = out["K_max"]
-            Kmin = out["K_min"]
-            K0[d] = np.minimum(K0[d], room)
-            Kmax[d] = np.maximum(np.minimum(Kmax[d], room), K0[d])
-            Kmin[d] = np.minimum(Kmin[d], K0[d])
     return out
 
 

@@ -408,6 +408,13 @@ def preset_from_config(path: str | Path) -> ArmPreset:
 def _population_main(args: argparse.Namespace) -> int:
     from .any_arm_population import population_table, run_population
 
+    for flag, value in (("--arms", args.arms), ("--config", args.config),
+                        ("--set", args.set), ("--nn1-scale", args.nn1_scale),
+                        ("--perturb", args.perturb)):
+        if value is not None:
+            raise ConfigError(flag, value, "left out with --population (the generated arms "
+                              "run the rule as it is)")
+
     if args.population < 1:
         raise ConfigError("--population", args.population, "an integer >= 1")
     if args.seed < 0:
@@ -441,6 +448,10 @@ def _main(args: argparse.Namespace) -> int:
         raise ConfigError("--identify", args.identify, f"one of {IDENTIFY}")
     if args.population is not None:
         return _population_main(args)
+    for flag, value, default in (("--seed", args.seed, 0), ("--jobs", args.jobs, 1),
+                                 ("--baselines", args.baselines, False)):
+        if value != default:
+            raise ConfigError(flag, value, "given with --population only")
     if args.arms is None:
         names = [] if args.config else list(arms())
     else:

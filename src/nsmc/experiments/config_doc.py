@@ -60,7 +60,8 @@ def render() -> str:
           "Every preset also takes `identification = \"ident.json\"`: the JSON written "
           "by `nsmc identify` (a path relative to the config's folder). The sizing rule "
           "then also reads what the arm showed: its control effectiveness b = (M^-1)_jj, "
-          "so the sampled loop's gain per sample stays bounded (docs/identification.md).",
+          "so the laws with a finite feedback slope hold their sampled loop's gain per "
+          "sample (each rule's criterion: docs/identification.md).",
           ""]
     for name, p in presets().items():
         if not (_ours(p.cls) and _ours(p.build)):

@@ -10,7 +10,6 @@ sizing rule reads (``build_controller(name, plant, Ts, identification=ident)``).
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -101,21 +100,26 @@ def identify_robot(robot: Any, reference: Any, *, Ts: float, tau_max: Any,
 
     program = Program(reference, tau_max, Ts, settings)
     robot.connect(timeout)
+    last = None
     try:
-        first: float | None = None
         while not program.done:
             s = robot.read_state(timeout)
             if s is None:
                 raise IdentificationError(
                     f"identification stopped: no robot state within {timeout:g} s at "
                     f"sample {program.k} of {program.n_samples}")
-            if first is None:
-                first = time.monotonic()
+            last = s.sequence
             tau = program.step(float(s.t), np.asarray(s.q, float), np.asarray(s.dq, float))
             robot.write_command(s.sequence, tau)
         s = robot.read_state(timeout)
         if s is not None:
-            robot.write_command(s.sequence, np.zeros(program.m), COMMAND_STOP)
+            last = s.sequence
     finally:
+        # zero torque and STOP whatever happened (the robot brakes on it), then close
+        if last is not None:
+            try:
+                robot.write_command(last, np.zeros(program.m), COMMAND_STOP)
+            except OSError:
+                pass
         robot.close()
     return program.result(reference, joint_names)

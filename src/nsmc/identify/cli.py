@@ -44,7 +44,7 @@ def _scenario(path: str) -> Any:
 def check_lines(sc: Any, ident: Identification | None) -> list[str]:
     """Warnings (each a line) about the scenario's task and sample time; empty when
     nothing is wrong."""
-    from ..controllers.sizing import LOOP_GAIN
+    from ..controllers.sizing import LOOP_GAIN, LOOP_GAIN_LIMIT
     from .model import inverse_dynamics, reference_samples
 
     plant, ref = sc.plant, sc.reference
@@ -82,10 +82,12 @@ def check_lines(sc: Any, ident: Identification | None) -> list[str]:
                            f"1/(kg m^2), Ts = {Ts:g} s): a rule sized from the torque limits "
                            f"alone is unstable here; size from an identification (it holds "
                            f"the gain at {LOOP_GAIN:g})")
-            elif g[j] > LOOP_GAIN:
+            elif g[j] > LOOP_GAIN_LIMIT:
+                # not from LOOP_GAIN up: the paper arm's joint 2 runs at 1.08 and its
+                # torque-sized rules meet C1-C4 there
                 out.append(f"sample time: {names[j]}'s loop gain per sample at a slope of "
-                           f"0.4 tau_max is {g[j]:.3g} (> {LOOP_GAIN:g}): expect ringing or "
-                           "chattering without an identification")
+                           f"0.4 tau_max is {g[j]:.3g} (> {LOOP_GAIN_LIMIT:g}): expect "
+                           "ringing or chattering without an identification")
         ripple = ident.slope_limit(LOOP_GAIN, Ts) * np.asarray(ident.noise_dq, float)
         ripple = np.minimum(ripple, TORQUE_SIZED_SLOPE * tau * np.asarray(ident.noise_dq))
         for j in map(int, np.flatnonzero(ripple > 0.05 * tau)):
@@ -143,7 +145,10 @@ def _check_main(args: argparse.Namespace) -> int:
     sc = _scenario(args.config)
     ident = None
     if args.identification:
-        ident = load_identification(args.identification, "--identification")
+        from .result import as_identification
+
+        ident = as_identification(args.identification, int(sc.plant.n_joints),
+                                  "--identification")
     else:
         given = sc.config.get("controller", {}).get("identification")
         if isinstance(given, str):

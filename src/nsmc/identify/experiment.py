@@ -123,6 +123,8 @@ class ExperimentSettings:
                               "a loop gain per sample in (0, 0.5]")
         if isinstance(self.poses, bool) or not isinstance(self.poses, int) or self.poses < 1:
             raise ConfigError("identify.poses", self.poses, "an integer >= 1")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError("identify.seed", self.seed, "an integer >= 0")
 
 
 def _iv_fit(X: np.ndarray, Z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray,
@@ -307,7 +309,6 @@ class Program:
     def _enter(self, idx: int) -> None:
         kind, pose, _ = self.phases[idx]
         if kind == "move":
-            self._hold_pose = self.log_q[self.k - 1].copy() if self.k else self.poses[0]
             self._hold_pose = self.poses[pose - 1]
         if kind == "excite":
             # swing frequencies well below the servo's, distinct per joint
@@ -334,7 +335,7 @@ class Program:
         b = np.diag(A)
         kd = rho / (b * Ts)  # the velocity loop: kd b Ts = rho per sample
         lam = rho / Ts
-        kp = kd * lam / 4.0  # the position pole at lam / 4 (critically damped-ish)
+        kp = kd * lam / 4.0  # with kd b = lam: a double pole at lam / 2 (critical damping)
         ki = kp * lam / 16.0
         e = qt - q
         self._integral += Ts * e
@@ -380,9 +381,7 @@ class Program:
         for i in range(m):
             if not (A[i, i] > b_floor[i]):
                 A[i, i] = b_floor[i]
-        A = 0.5 * (A + A.T)
-        off = ~np.eye(m, dtype=bool)
-        A[off] = 0.0  # the servo needs only a diagonal upper bound
+        A = np.diag(np.diag(A))  # the servo needs only a diagonal upper bound
         self.A_servo = A
         self._M_servo: np.ndarray = np.diag(1.0 / np.diag(A))
         # the drift at rest is -M^-1 g: g from the fitted b (the bound would shrink it)

@@ -191,7 +191,16 @@ class Identification:
                    and k not in ("joint_names", "details")]
         if missing:
             raise ConfigError(where, sorted(d), f"the keys {missing} too")
-        kw["tau_max"] = [float(x) for x in kw["tau_max"]]
+        try:
+            kw["tau_max"] = [float(x) for x in kw["tau_max"]]
+            for k in ("poses", "inverse_mass", "static_torque", "friction_viscous",
+                      "friction_coulomb", "noise_q", "noise_dq", "ueq_peak"):
+                np.asarray(kw[k], dtype=float)  # numbers in a regular shape
+            kw["n_joints"] = int(kw["n_joints"])
+            kw["Ts"] = float(kw["Ts"])
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(where, "malformed values", f"numbers of the documented "
+                              f"shapes ({exc})") from None
         return cls(**kw)
 
 

@@ -273,6 +273,9 @@ class PinocchioPlant(PlantBase):
             out.velocityLimit[o.idx_v:o.idx_v + nv] = model.velocityLimit[iv:iv + nv]
             out.damping[o.idx_v:o.idx_v + nv] = model.damping[iv:iv + nv]
             out.friction[o.idx_v:o.idx_v + nv] = model.friction[iv:iv + nv]
+            out.armature[o.idx_v:o.idx_v + nv] = model.armature[iv:iv + nv]
+            out.rotorInertia[o.idx_v:o.idx_v + nv] = model.rotorInertia[iv:iv + nv]
+            out.rotorGearRatio[o.idx_v:o.idx_v + nv] = model.rotorGearRatio[iv:iv + nv]
             if o.nq == j.nq:
                 out.lowerPositionLimit[o.idx_q:o.idx_q + o.nq] = \
                     model.lowerPositionLimit[j.idx_q:j.idx_q + j.nq]

@@ -11,7 +11,7 @@ built in code (no file), each an :class:`~nsmc.plants.arms.ArmPreset` with its t
   inertias reach 1e-5 kg m^2;
 - gravity off (a quarter of the arms) or 9.81 m/s^2 along a random direction of the
   base frame (any mounting);
-- viscous and Coulomb friction at up to 10 % of each joint's torque need;
+- viscous and Coulomb friction, each at up to 10 % of each joint's torque need;
 - a reference per joint, offset + amplitude sin(2 pi k f t + phase) with a common
   base frequency f of 0.2-1 Hz (k = 1 or 2), inside joint limits of +-pi rad;
 - torque limits 1.5-5x the reference's inverse-dynamics peak per joint (friction
@@ -34,7 +34,7 @@ from ..errors import ConfigError
 from ..trajectories import Sinusoid
 from .arms import ArmPreset, check_feasible
 
-#: the ranges drawn from (docs/any_manipulator.md states them)
+#: the ranges drawn from (docs/identification.md states them)
 JOINTS = (2, 7)
 LENGTH = (0.05, 1.0)  # m
 MASS = (0.05, 20.0)  # kg
@@ -143,7 +143,8 @@ def population_arm(seed: int, index: int) -> ArmPreset:
                        source=f"nsmc.plants.population(seed={seed}), arm {index}: " + desc,
                        Ts=d["Ts"], period=float(ref.period), make_plant=make_plant,
                        make_reference=lambda: ref, notes=desc)
-    check_feasible(preset, max_ratio=1.0 / TORQUE_MARGIN[0] + 1e-9)
+    # the limits came from 400 samples of the reference, the check takes 2000: 1 % slack
+    check_feasible(preset, max_ratio=1.01 / TORQUE_MARGIN[0])
     return preset
 
 
