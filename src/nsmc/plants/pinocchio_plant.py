@@ -595,3 +595,13 @@ class PinocchioPlant(PlantBase):
     def __repr__(self) -> str:
         return (f"PinocchioPlant({self.model.name!r}, n_joints={self.n_joints}, "
                 f"friction_model={self.friction_model!r})")
+
+    # -- compiled dynamics --------------------------------------------------------------
+    def rigid_body_model(self) -> Any:
+        """This plant's dynamics as the arrays the compiled closed loop integrates
+        (:class:`nsmc.sim.rigid_body.RigidBodyModel`), or None where those kernels
+        would not compute what this plant does (see
+        :func:`nsmc.sim.rigid_body.from_pinocchio`); then runs use the Python engine."""
+        from ..sim.rigid_body import from_pinocchio
+
+        return from_pinocchio(self)

@@ -4,8 +4,9 @@ compiled closed loop of arms that are not the analytic two-link arm.
 A :class:`RigidBodyModel` is a kinematic tree as three arrays, extracted from a
 ``pinocchio.Model`` (:func:`from_pinocchio`):
 
-* ``topo`` (n, 2) int64: the parent body of each joint (-1: the base) and the joint
-  type (:data:`REVOLUTE`, :data:`PRISMATIC`);
+* ``topo`` (n, 3) int64: the parent body of each joint (-1: the base), the joint
+  type (:data:`REVOLUTE`, :data:`PRISMATIC`) and, for a joint along a coordinate axis,
+  the one non-zero entry of its motion subspace S (else -1);
 * ``body`` (n, :data:`NB`) float64: the joint's placement in its parent's frame
   (rotation, row-major, then translation), its unit axis, the body's 6x6 spatial
   inertia about the joint frame's origin (linear-angular order, Pinocchio's
@@ -114,7 +115,7 @@ def from_pinocchio(plant: Any) -> RigidBodyModel | None:
     n = int(model.nv)
     if model.njoints - 1 != n or model.nq != n:
         return None
-    topo = np.zeros((n, 2), dtype=np.int64)
+    topo = np.zeros((n, 3), dtype=np.int64)
     body = np.zeros((n, NB))
     for i in range(1, model.njoints):
         joint = model.joints[i]
@@ -133,8 +134,10 @@ def from_pinocchio(plant: Any) -> RigidBodyModel | None:
         body[b, B_ARM] = float(model.armature[b])
         body[b, B_FV] = float(plant.friction_viscous[b])
         body[b, B_FC] = float(plant.friction_coulomb[b])
-        s = B_S + (3 if jtype == REVOLUTE else 0)
-        body[b, s:s + 3] = axis
+        s = 3 if jtype == REVOLUTE else 0
+        body[b, B_S + s:B_S + s + 3] = axis
+        nonzero = [k for k in range(3) if axis[k] != 0.0]
+        topo[b, 2] = s + nonzero[0] if len(nonzero) == 1 and axis[nonzero[0]] == 1.0 else -1
     gravity = model.gravity
     if np.any(np.asarray(gravity.angular, float) != 0.0):
         return None
@@ -162,20 +165,24 @@ def rigid_body_model(plant: Any) -> RigidBodyModel | None:
 # --------------------------------------------------------------------------------------
 @kernel
 def rb_workspace(n):
-    """Scratch for the kernels of an n-joint tree (allocated once per run)."""
-    return (np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 6)), np.zeros((n, 6)),
-            np.zeros((n, 6, 6)), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)),
-            np.zeros(n), np.zeros(n), np.zeros((6, 6)), np.zeros(6), np.zeros(6),
-            np.zeros((6, 6)), np.zeros(6), np.zeros(6))
+    """Scratch for the kernels of an n-joint tree (allocated once per run): placements
+    R (n, 9) and p (n, 3), velocities v, velocity-product accelerations c, accelerations
+    a, bias forces pA, U = IA S (n, 6 each), articulated inertias IA (n, 6, 6), D and u
+    (n,), and a 6x6, a 6x6 and a (1, 6) scratch."""
+    return (np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 6)), np.zeros((n, 6)),
+            np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6, 6)),
+            np.zeros(n), np.zeros(n), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((1, 6)))
 
 
 # --------------------------------------------------------------------------------------
-# Spatial algebra (motion and force vectors in (linear, angular) order)
+# Spatial algebra (motion and force vectors in (linear, angular) order). The helpers
+# take whole arrays and row indices (no views: a view costs reference counting in
+# the inner loops).
 # --------------------------------------------------------------------------------------
 @kernel
 def _joint_placement(topo, body, i, qi, R, p):
-    """R (3, 3), p (3,): joint i's frame in its parent's at coordinate qi (the
-    placement times the joint's motion)."""
+    """R[i] (9, row-major), p[i] (3): joint i's frame in its parent's at coordinate qi
+    (the placement times the joint's motion)."""
     ax = body[i, B_AXIS]
     ay = body[i, B_AXIS + 1]
     az = body[i, B_AXIS + 2]
@@ -196,107 +203,145 @@ def _joint_placement(topo, body, i, qi, R, p):
             a0 = body[i, B_R + 3 * r]
             a1 = body[i, B_R + 3 * r + 1]
             a2 = body[i, B_R + 3 * r + 2]
-            R[r, 0] = a0 * J00 + a1 * J10 + a2 * J20
-            R[r, 1] = a0 * J01 + a1 * J11 + a2 * J21
-            R[r, 2] = a0 * J02 + a1 * J12 + a2 * J22
-            p[r] = body[i, B_P + r]
+            R[i, 3 * r] = a0 * J00 + a1 * J10 + a2 * J20
+            R[i, 3 * r + 1] = a0 * J01 + a1 * J11 + a2 * J21
+            R[i, 3 * r + 2] = a0 * J02 + a1 * J12 + a2 * J22
+            p[i, r] = body[i, B_P + r]
     else:
         for r in range(3):
             a0 = body[i, B_R + 3 * r]
             a1 = body[i, B_R + 3 * r + 1]
             a2 = body[i, B_R + 3 * r + 2]
-            R[r, 0] = a0
-            R[r, 1] = a1
-            R[r, 2] = a2
-            p[r] = body[i, B_P + r] + (a0 * ax + a1 * ay + a2 * az) * qi
+            R[i, 3 * r] = a0
+            R[i, 3 * r + 1] = a1
+            R[i, 3 * r + 2] = a2
+            p[i, r] = body[i, B_P + r] + (a0 * ax + a1 * ay + a2 * az) * qi
 
 
 @kernel
-def _motion_act_inv(R, p, m, out):
-    """out = X^-1 m: a parent-frame motion in the child frame (R, p: child in parent)."""
-    w0, w1, w2 = m[3], m[4], m[5]
-    l0 = m[0] - (p[1] * w2 - p[2] * w1)
-    l1 = m[1] - (p[2] * w0 - p[0] * w2)
-    l2 = m[2] - (p[0] * w1 - p[1] * w0)
+def _motion_act_inv(R, p, i, src, s, dst, d):
+    """dst[d] = X_i^-1 src[s]: a parent-frame motion in joint i's frame."""
+    w0 = src[s, 3]
+    w1 = src[s, 4]
+    w2 = src[s, 5]
+    l0 = src[s, 0] - (p[i, 1] * w2 - p[i, 2] * w1)
+    l1 = src[s, 1] - (p[i, 2] * w0 - p[i, 0] * w2)
+    l2 = src[s, 2] - (p[i, 0] * w1 - p[i, 1] * w0)
     for k in range(3):
-        out[k] = R[0, k] * l0 + R[1, k] * l1 + R[2, k] * l2
-        out[3 + k] = R[0, k] * w0 + R[1, k] * w1 + R[2, k] * w2
+        r0 = R[i, k]
+        r1 = R[i, 3 + k]
+        r2 = R[i, 6 + k]
+        dst[d, k] = r0 * l0 + r1 * l1 + r2 * l2
+        dst[d, 3 + k] = r0 * w0 + r1 * w1 + r2 * w2
 
 
 @kernel
-def _force_act_add(R, p, f, out):
-    """out += X* f: a child-frame force in the parent frame."""
-    f0 = R[0, 0] * f[0] + R[0, 1] * f[1] + R[0, 2] * f[2]
-    f1 = R[1, 0] * f[0] + R[1, 1] * f[1] + R[1, 2] * f[2]
-    f2 = R[2, 0] * f[0] + R[2, 1] * f[1] + R[2, 2] * f[2]
-    n0 = R[0, 0] * f[3] + R[0, 1] * f[4] + R[0, 2] * f[5]
-    n1 = R[1, 0] * f[3] + R[1, 1] * f[4] + R[1, 2] * f[5]
-    n2 = R[2, 0] * f[3] + R[2, 1] * f[4] + R[2, 2] * f[5]
-    out[0] += f0
-    out[1] += f1
-    out[2] += f2
-    out[3] += n0 + (p[1] * f2 - p[2] * f1)
-    out[4] += n1 + (p[2] * f0 - p[0] * f2)
-    out[5] += n2 + (p[0] * f1 - p[1] * f0)
+def _force_act_add(R, p, i, src, s, dst, d):
+    """dst[d] += X_i* src[s]: a force in joint i's frame in its parent's frame."""
+    f0 = src[s, 0]
+    f1 = src[s, 1]
+    f2 = src[s, 2]
+    g0 = R[i, 0] * f0 + R[i, 1] * f1 + R[i, 2] * f2
+    g1 = R[i, 3] * f0 + R[i, 4] * f1 + R[i, 5] * f2
+    g2 = R[i, 6] * f0 + R[i, 7] * f1 + R[i, 8] * f2
+    f3 = src[s, 3]
+    f4 = src[s, 4]
+    f5 = src[s, 5]
+    dst[d, 0] += g0
+    dst[d, 1] += g1
+    dst[d, 2] += g2
+    dst[d, 3] += R[i, 0] * f3 + R[i, 1] * f4 + R[i, 2] * f5 + (p[i, 1] * g2 - p[i, 2] * g1)
+    dst[d, 4] += R[i, 3] * f3 + R[i, 4] * f4 + R[i, 5] * f5 + (p[i, 2] * g0 - p[i, 0] * g2)
+    dst[d, 5] += R[i, 6] * f3 + R[i, 7] * f4 + R[i, 8] * f5 + (p[i, 0] * g1 - p[i, 1] * g0)
 
 
 @kernel
-def _force_act(R, p, f, out):
-    """out = X* f."""
+def _inertia_act_add(R, p, i, I, tmp, dst, d):
+    """dst[d] += X_i* I X_i^-1: a symmetric 6x6 inertia I (6, 6) in joint i's frame in
+    its parent's frame; tmp (6, 6) scratch. As X* I X*^T = X* (X* I)^T for a symmetric
+    I, both passes transform columns as forces."""
+    r00 = R[i, 0]
+    r01 = R[i, 1]
+    r02 = R[i, 2]
+    r10 = R[i, 3]
+    r11 = R[i, 4]
+    r12 = R[i, 5]
+    r20 = R[i, 6]
+    r21 = R[i, 7]
+    r22 = R[i, 8]
+    p0 = p[i, 0]
+    p1 = p[i, 1]
+    p2 = p[i, 2]
+    for j in range(6):  # tmp[j] = X* I[:, j]
+        f0 = I[0, j]
+        f1 = I[1, j]
+        f2 = I[2, j]
+        g0 = r00 * f0 + r01 * f1 + r02 * f2
+        g1 = r10 * f0 + r11 * f1 + r12 * f2
+        g2 = r20 * f0 + r21 * f1 + r22 * f2
+        f3 = I[3, j]
+        f4 = I[4, j]
+        f5 = I[5, j]
+        tmp[j, 0] = g0
+        tmp[j, 1] = g1
+        tmp[j, 2] = g2
+        tmp[j, 3] = r00 * f3 + r01 * f4 + r02 * f5 + (p1 * g2 - p2 * g1)
+        tmp[j, 4] = r10 * f3 + r11 * f4 + r12 * f5 + (p2 * g0 - p0 * g2)
+        tmp[j, 5] = r20 * f3 + r21 * f4 + r22 * f5 + (p0 * g1 - p1 * g0)
+    for j in range(6):  # dst[:, j] += X* tmp[:, j]
+        f0 = tmp[0, j]
+        f1 = tmp[1, j]
+        f2 = tmp[2, j]
+        g0 = r00 * f0 + r01 * f1 + r02 * f2
+        g1 = r10 * f0 + r11 * f1 + r12 * f2
+        g2 = r20 * f0 + r21 * f1 + r22 * f2
+        f3 = tmp[3, j]
+        f4 = tmp[4, j]
+        f5 = tmp[5, j]
+        dst[d, 0, j] += g0
+        dst[d, 1, j] += g1
+        dst[d, 2, j] += g2
+        dst[d, 3, j] += r00 * f3 + r01 * f4 + r02 * f5 + (p1 * g2 - p2 * g1)
+        dst[d, 4, j] += r10 * f3 + r11 * f4 + r12 * f5 + (p2 * g0 - p0 * g2)
+        dst[d, 5, j] += r20 * f3 + r21 * f4 + r22 * f5 + (p0 * g1 - p1 * g0)
+
+
+@kernel
+def _force_cross_inertia(body, i, v, s, a, sa, out, d):
+    """out[d] = I_i a[sa] + v[s] x* (I_i v[s]) (with a = None-like sa < 0: only the
+    velocity-product term)."""
+    y0 = 0.0
+    y1 = 0.0
+    y2 = 0.0
+    y3 = 0.0
+    y4 = 0.0
+    y5 = 0.0
     for k in range(6):
-        out[k] = 0.0
-    _force_act_add(R, p, f, out)
-
-
-@kernel
-def _inertia_act_add(R, p, I, tmp, col, res, out):
-    """out += X* I X^-1 (a child-frame 6x6 inertia in the parent frame); tmp (6, 6),
-    col, res (6,) scratch."""
-    # tmp = (X* I)^T, column by column of I (I symmetric: X* I X*^T = X* (X* I)^T)
-    for j in range(6):
-        for k in range(6):
-            col[k] = I[k, j]
-        _force_act(R, p, col, res)
-        for k in range(6):
-            tmp[j, k] = res[k]
-    for j in range(6):
-        for k in range(6):
-            col[k] = tmp[k, j]
-        _force_act(R, p, col, res)
-        for k in range(6):
-            out[k, j] += res[k]
-
-
-@kernel
-def _motion_cross(a, b, out):
-    """out = a x b (motion cross motion)."""
-    out[0] = a[4] * b[2] - a[5] * b[1] + a[1] * b[5] - a[2] * b[4]
-    out[1] = a[5] * b[0] - a[3] * b[2] + a[2] * b[3] - a[0] * b[5]
-    out[2] = a[3] * b[1] - a[4] * b[0] + a[0] * b[4] - a[1] * b[3]
-    out[3] = a[4] * b[5] - a[5] * b[4]
-    out[4] = a[5] * b[3] - a[3] * b[5]
-    out[5] = a[3] * b[4] - a[4] * b[3]
-
-
-@kernel
-def _force_cross(v, f, out):
-    """out = v x* f (motion cross force)."""
-    out[0] = v[4] * f[2] - v[5] * f[1]
-    out[1] = v[5] * f[0] - v[3] * f[2]
-    out[2] = v[3] * f[1] - v[4] * f[0]
-    out[3] = v[4] * f[5] - v[5] * f[4] + v[1] * f[2] - v[2] * f[1]
-    out[4] = v[5] * f[3] - v[3] * f[5] + v[2] * f[0] - v[0] * f[2]
-    out[5] = v[3] * f[4] - v[4] * f[3] + v[0] * f[1] - v[1] * f[0]
-
-
-@kernel
-def _inertia_times(body, i, v, out):
-    """out = I_i v (the body's spatial inertia)."""
-    for r in range(6):
-        acc = 0.0
-        for k in range(6):
-            acc += body[i, B_I + 6 * r + k] * v[k]
-        out[r] = acc
+        vk = v[s, k]
+        y0 += body[i, B_I + k] * vk
+        y1 += body[i, B_I + 6 + k] * vk
+        y2 += body[i, B_I + 12 + k] * vk
+        y3 += body[i, B_I + 18 + k] * vk
+        y4 += body[i, B_I + 24 + k] * vk
+        y5 += body[i, B_I + 30 + k] * vk
+    v0 = v[s, 0]
+    v1 = v[s, 1]
+    v2 = v[s, 2]
+    v3 = v[s, 3]
+    v4 = v[s, 4]
+    v5 = v[s, 5]
+    out[d, 0] = v4 * y2 - v5 * y1
+    out[d, 1] = v5 * y0 - v3 * y2
+    out[d, 2] = v3 * y1 - v4 * y0
+    out[d, 3] = v4 * y5 - v5 * y4 + v1 * y2 - v2 * y1
+    out[d, 4] = v5 * y3 - v3 * y5 + v2 * y0 - v0 * y2
+    out[d, 5] = v3 * y4 - v4 * y3 + v0 * y1 - v1 * y0
+    if sa >= 0:
+        for r in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += body[i, B_I + 6 * r + k] * a[sa, k]
+            out[d, r] += acc
 
 
 # --------------------------------------------------------------------------------------
@@ -306,111 +351,162 @@ def _inertia_times(body, i, v, out):
 def _forward_kinematics(topo, body, glob, q, dq, with_gravity, ws):
     """Placements, velocities v_i and velocity-product accelerations c_i = v_i x S qd_i
     of every body; a_i = X^-1 a_parent + c_i (a_base = -gravity) if with_gravity."""
-    Rw, pw, v, c, IA, pA, U, a, D, u, T6, t6, s6, T6b, col, res = ws
+    R, p, v, c, a, pA, U, IA, D, u, T6, T6b, g6 = ws
     n = topo.shape[0]
+    if with_gravity:
+        for k in range(3):
+            g6[0, k] = -glob[G_GRAVITY + k]
+            g6[0, 3 + k] = 0.0
     for i in range(n):
-        _joint_placement(topo, body, i, q[i], Rw[i], pw[i])
+        _joint_placement(topo, body, i, q[i], R, p)
         par = topo[i, 0]
         if par >= 0:
-            _motion_act_inv(Rw[i], pw[i], v[par], v[i])
+            _motion_act_inv(R, p, i, v, par, v, i)
         else:
             for k in range(6):
                 v[i, k] = 0.0
-        for k in range(6):
-            s6[k] = body[i, B_S + k] * dq[i]
-            v[i, k] += s6[k]
-        _motion_cross(v[i], s6, c[i])
+        w = dq[i]
+        si = topo[i, 2]
+        if si >= 0:  # S = e_si: c = v x (e_si w)
+            v[i, si] += w
+            if si >= 3:  # revolute about axis si - 3
+                e = si - 3
+                e1 = (e + 1) % 3
+                e2 = (e + 2) % 3
+                # (w e) x (v_lin, v_ang): linear v_lin x (w e) ... written out
+                c[i, e] = 0.0
+                c[i, e1] = v[i, e2] * w
+                c[i, e2] = -v[i, e1] * w
+                c[i, 3 + e] = 0.0
+                c[i, 3 + e1] = v[i, 3 + e2] * w
+                c[i, 3 + e2] = -v[i, 3 + e1] * w
+            else:  # prismatic along si: c = (w_ang x e_si w, 0)
+                e = si
+                e1 = (e + 1) % 3
+                e2 = (e + 2) % 3
+                c[i, e] = 0.0
+                c[i, e1] = v[i, 3 + e2] * w
+                c[i, e2] = -v[i, 3 + e1] * w
+                c[i, 3] = 0.0
+                c[i, 4] = 0.0
+                c[i, 5] = 0.0
+        else:
+            s0 = body[i, B_S] * w
+            s1 = body[i, B_S + 1] * w
+            s2 = body[i, B_S + 2] * w
+            s3 = body[i, B_S + 3] * w
+            s4 = body[i, B_S + 4] * w
+            s5 = body[i, B_S + 5] * w
+            v[i, 0] += s0
+            v[i, 1] += s1
+            v[i, 2] += s2
+            v[i, 3] += s3
+            v[i, 4] += s4
+            v[i, 5] += s5
+            c[i, 0] = v[i, 4] * s2 - v[i, 5] * s1 + v[i, 1] * s5 - v[i, 2] * s4
+            c[i, 1] = v[i, 5] * s0 - v[i, 3] * s2 + v[i, 2] * s3 - v[i, 0] * s5
+            c[i, 2] = v[i, 3] * s1 - v[i, 4] * s0 + v[i, 0] * s4 - v[i, 1] * s3
+            c[i, 3] = v[i, 4] * s5 - v[i, 5] * s4
+            c[i, 4] = v[i, 5] * s3 - v[i, 3] * s5
+            c[i, 5] = v[i, 3] * s4 - v[i, 4] * s3
         if with_gravity:
             if par >= 0:
-                _motion_act_inv(Rw[i], pw[i], a[par], a[i])
+                _motion_act_inv(R, p, i, a, par, a, i)
             else:
-                for k in range(3):
-                    t6[k] = -glob[G_GRAVITY + k]
-                    t6[3 + k] = 0.0
-                _motion_act_inv(Rw[i], pw[i], t6, a[i])
+                _motion_act_inv(R, p, i, g6, 0, a, i)
             for k in range(6):
                 a[i, k] += c[i, k]
+
+
+@kernel
+def _s_dot(topo, body, i, x, s):
+    """S_i . x[s]."""
+    si = topo[i, 2]
+    if si >= 0:
+        return x[s, si]
+    acc = 0.0
+    for k in range(6):
+        acc += body[i, B_S + k] * x[s, k]
+    return acc
 
 
 @kernel
 def rb_aba(topo, body, glob, q, dq, tau, ddq, ws):
     """ddq = q'' of the tree at (q, q') under joint torques tau (no friction: the
     caller subtracts it), Featherstone's articulated-body algorithm."""
-    Rw, pw, v, c, IA, pA, U, a, D, u, T6, t6, s6, T6b, col, res = ws
+    R, p, v, c, a, pA, U, IA, D, u, T6, T6b, g6 = ws
     n = topo.shape[0]
     _forward_kinematics(topo, body, glob, q, dq, False, ws)
     for i in range(n):
         for r in range(6):
             for k in range(6):
                 IA[i, r, k] = body[i, B_I + 6 * r + k]
-        _inertia_times(body, i, v[i], t6)
-        _force_cross(v[i], t6, pA[i])
+        _force_cross_inertia(body, i, v, i, a, -1, pA, i)
     for i in range(n - 1, -1, -1):
-        d = 0.0
-        sp = 0.0
-        for r in range(6):
-            acc = 0.0
-            for k in range(6):
-                acc += IA[i, r, k] * body[i, B_S + k]
-            U[i, r] = acc
-        for k in range(6):
-            d += body[i, B_S + k] * U[i, k]
-            sp += body[i, B_S + k] * pA[i, k]
-        D[i] = d + body[i, B_ARM]
-        u[i] = tau[i] - sp
+        si = topo[i, 2]
+        if si >= 0:
+            for r in range(6):
+                U[i, r] = IA[i, r, si]
+        else:
+            for r in range(6):
+                acc = 0.0
+                for k in range(6):
+                    acc += IA[i, r, k] * body[i, B_S + k]
+                U[i, r] = acc
+        D[i] = _s_dot(topo, body, i, U, i) + body[i, B_ARM]
+        u[i] = tau[i] - _s_dot(topo, body, i, pA, i)
         par = topo[i, 0]
         if par >= 0:
             Dinv = 1.0 / D[i]
-            for r in range(6):
-                for k in range(6):
-                    T6[r, k] = IA[i, r, k] - U[i, r] * Dinv * U[i, k]
             uD = u[i] * Dinv
+            for r in range(6):
+                UDr = U[i, r] * Dinv
+                for k in range(6):
+                    T6[r, k] = IA[i, r, k] - UDr * U[i, k]
             for r in range(6):
                 acc = pA[i, r] + U[i, r] * uD
                 for k in range(6):
                     acc += T6[r, k] * c[i, k]
-                t6[r] = acc
-            _inertia_act_add(Rw[i], pw[i], T6, T6b, col, res, IA[par])
-            _force_act_add(Rw[i], pw[i], t6, pA[par])
+                g6[0, r] = acc
+            _inertia_act_add(R, p, i, T6, T6b, IA, par)
+            _force_act_add(R, p, i, g6, 0, pA, par)
+    for k in range(3):
+        g6[0, k] = -glob[G_GRAVITY + k]
+        g6[0, 3 + k] = 0.0
     for i in range(n):
         par = topo[i, 0]
         if par >= 0:
-            _motion_act_inv(Rw[i], pw[i], a[par], a[i])
+            _motion_act_inv(R, p, i, a, par, a, i)
         else:
-            for k in range(3):
-                t6[k] = -glob[G_GRAVITY + k]
-                t6[3 + k] = 0.0
-            _motion_act_inv(Rw[i], pw[i], t6, a[i])
+            _motion_act_inv(R, p, i, g6, 0, a, i)
         ua = 0.0
         for k in range(6):
             a[i, k] += c[i, k]
             ua += U[i, k] * a[i, k]
-        ddq[i] = (u[i] - ua) / D[i]
-        for k in range(6):
-            a[i, k] += body[i, B_S + k] * ddq[i]
+        qdd = (u[i] - ua) / D[i]
+        ddq[i] = qdd
+        si = topo[i, 2]
+        if si >= 0:
+            a[i, si] += qdd
+        else:
+            for k in range(6):
+                a[i, k] += body[i, B_S + k] * qdd
 
 
 @kernel
 def rb_nonlinear(topo, body, glob, q, dq, h, ws):
     """h = C(q, q') q' + g(q) (recursive Newton-Euler at zero acceleration, Pinocchio's
     ``nonLinearEffects``; no friction)."""
-    Rw, pw, v, c, IA, pA, U, a, D, u, T6, t6, s6, T6b, col, res = ws
+    R, p, v, c, a, pA, U, IA, D, u, T6, T6b, g6 = ws
     n = topo.shape[0]
     _forward_kinematics(topo, body, glob, q, dq, True, ws)
     for i in range(n):
-        _inertia_times(body, i, a[i], pA[i])
-        _inertia_times(body, i, v[i], t6)
-        _force_cross(v[i], t6, s6)
-        for k in range(6):
-            pA[i, k] += s6[k]
+        _force_cross_inertia(body, i, v, i, a, i, pA, i)
     for i in range(n - 1, -1, -1):
-        acc = 0.0
-        for k in range(6):
-            acc += body[i, B_S + k] * pA[i, k]
-        h[i] = acc
+        h[i] = _s_dot(topo, body, i, pA, i)
         par = topo[i, 0]
         if par >= 0:
-            _force_act_add(Rw[i], pw[i], pA[i], pA[par])
+            _force_act_add(R, p, i, pA, i, pA, par)
 
 
 @kernel
@@ -439,37 +535,43 @@ def rb_bias(topo, body, glob, q, dq, h, ws):
 def rb_crba(topo, body, glob, q, M, ws):
     """M = M(q), the joint-space inertia matrix (composite-rigid-body algorithm, rotor
     inertia on the diagonal), both triangles."""
-    Rw, pw, v, c, IA, pA, U, a, D, u, T6, t6, s6, T6b, col, res = ws
+    R, p, v, c, a, pA, U, IA, D, u, T6, T6b, g6 = ws
     n = topo.shape[0]
     for i in range(n):
-        _joint_placement(topo, body, i, q[i], Rw[i], pw[i])
+        _joint_placement(topo, body, i, q[i], R, p)
         for r in range(6):
             for k in range(6):
                 IA[i, r, k] = body[i, B_I + 6 * r + k]
     for i in range(n - 1, -1, -1):
-        for r in range(6):
-            acc = 0.0
-            for k in range(6):
-                acc += IA[i, r, k] * body[i, B_S + k]
-            t6[r] = acc
-        d = 0.0
+        si = topo[i, 2]
+        for r in range(6):  # U[i] = F = Ycrb_i S_i
+            if si >= 0:
+                U[i, r] = IA[i, r, si]
+            else:
+                acc = 0.0
+                for k in range(6):
+                    acc += IA[i, r, k] * body[i, B_S + k]
+                U[i, r] = acc
+        M[i, i] = _s_dot(topo, body, i, U, i) + body[i, B_ARM]
         for k in range(6):
-            d += body[i, B_S + k] * t6[k]
-        M[i, i] = d + body[i, B_ARM]
+            g6[0, k] = U[i, k]
         j = i
         while topo[j, 0] >= 0:
-            _force_act(Rw[j], pw[j], t6, s6)
             for k in range(6):
-                t6[k] = s6[k]
+                pA[0, k] = 0.0
+            _force_act_add(R, p, j, g6, 0, pA, 0)
+            for k in range(6):
+                g6[0, k] = pA[0, k]
             j = topo[j, 0]
-            d = 0.0
-            for k in range(6):
-                d += body[j, B_S + k] * t6[k]
+            d = _s_dot(topo, body, j, g6, 0)
             M[j, i] = d
             M[i, j] = d
         par = topo[i, 0]
         if par >= 0:
-            _inertia_act_add(Rw[i], pw[i], IA[i], T6, col, res, IA[par])
+            for r in range(6):
+                for k in range(6):
+                    T6[r, k] = IA[i, r, k]
+            _inertia_act_add(R, p, i, T6, T6b, IA, par)
 
 
 @kernel
@@ -497,9 +599,17 @@ def rb_rk4_step(topo, body, glob, x, tau, h, rk, ws):
     n = topo.shape[0]
     q = x[:n]
     dq = x[n:]
-    q2, dq2, q3, dq3, q4, dq4, a1, a2, a3, a4, te = (rk[0], rk[1], rk[2], rk[3], rk[4],
-                                                     rk[5], rk[6], rk[7], rk[8], rk[9],
-                                                     rk[10])
+    q2 = rk[0]
+    dq2 = rk[1]
+    q3 = rk[2]
+    dq3 = rk[3]
+    q4 = rk[4]
+    dq4 = rk[5]
+    a1 = rk[6]
+    a2 = rk[7]
+    a3 = rk[8]
+    a4 = rk[9]
+    te = rk[10]
     hh = 0.5 * h
     _effective_torque(topo, body, glob, tau, dq, te)
     rb_aba(topo, body, glob, q, dq, te, a1, ws)

@@ -13,10 +13,23 @@ Timing (as Drake's discrete systems and MuJoCo's frame_skip):
   bounds or a non-finite torque ends the run with ``success=False`` and a message
   (no exception escapes a sweep).
 
-Two engines run this same sequence: a compiled loop for the analytic two-link arm
-with any built-in controller (``engine="compiled"``), and a Python loop for any plant
-and controller (``engine="python"``). ``engine="auto"`` picks the compiled one
-whenever it applies.
+Two engines run this same sequence: a compiled loop (``engine="compiled"``) and a
+Python loop for any plant and controller (``engine="python"``). ``engine="auto"``
+picks the compiled one whenever it applies, which is decided by capability:
+
+* the controller's step is its registered compiled kernel (not a Python override);
+* the plant (and the post-change plant, and a model-based controller's nominal
+  model) is the analytic two-link arm (:class:`~nsmc.plants.two_link.TwoLinkArm`,
+  its own compiled loop), or offers its dynamics as rigid-body arrays through
+  ``rigid_body_model()`` (:class:`~nsmc.sim.rigid_body.RigidBodyModel`; every
+  :class:`~nsmc.plants.pinocchio_plant.PinocchioPlant` of revolute and prismatic
+  joints does), run by :func:`~nsmc.sim.rigid_loop.rigid_closed_loop`.
+
+On the analytic arm both engines agree bit for bit. On a rigid-body tree the compiled
+loop computes Pinocchio's algorithms with its own arithmetic order (its ABA, CRBA
+and RNEA agree with Pinocchio's to about 1e-15 relative), so the two engines agree to
+rounding, amplified by the closed loop over a run (tests/test_rigid_loop.py states
+the bounds).
 """
 
 from __future__ import annotations
@@ -48,6 +61,8 @@ from .loop import (
     state_status,
 )
 from .options import SimOptions
+from .rigid_body import RigidBodyModel, rigid_body_model
+from .rigid_loop import rigid_closed_loop, rigid_closed_loop_batch, rigid_loop_ref
 from .result import BatchResult, LoopState, SimulationResult
 
 ENGINES = ("auto", "compiled", "python")
@@ -98,6 +113,28 @@ def _compiled_applies(plant: Any, controller: Controller, opts: SimOptions) -> b
     if controller.needs_model and type(getattr(controller, "nominal", None)) is not TwoLinkArm:
         return False
     return opts.change_plant is None or type(opts.change_plant) is TwoLinkArm
+
+
+def _rigid_models(plant: Any, controller: Controller, opts: SimOptions
+                  ) -> tuple[RigidBodyModel, RigidBodyModel, RigidBodyModel] | None:
+    """(plant, post-change plant, nominal) rigid-body arrays if the rigid-body compiled
+    loop applies (module docstring), else None. The nominal is the plant's own arrays
+    for a controller without a model (unused then)."""
+    if not _uses_builtin_step(controller):
+        return None
+    m = int(plant.n_joints)
+    rb = rigid_body_model(plant)
+    if rb is None or rb.n_joints != m:
+        return None
+    rb2 = rb if opts.change_plant is None else rigid_body_model(opts.change_plant)
+    if rb2 is None or rb2.n_joints != m:
+        return None
+    nominal = rb
+    if controller.needs_model:
+        nominal = rigid_body_model(getattr(controller, "nominal", None))  # type: ignore[assignment]
+        if nominal is None or nominal.n_joints != m:
+            return None
+    return rb, rb2, nominal
 
 
 #: what one run may allocate for its records, bytes, and integrate, RK4 steps (beyond
@@ -292,12 +329,13 @@ def simulate(
     dist = _disturbance_array(opts, t, m)
     noise = _noise_array(opts, N, m, skip=memory.k)
 
-    use_compiled = _compiled_applies(plant, controller, opts)
+    use_arm = engine != "python" and _compiled_applies(plant, controller, opts)
+    rigid = None if use_arm or engine == "python" else _rigid_models(plant, controller, opts)
+    use_compiled = use_arm or rigid is not None
     if engine == "compiled" and not use_compiled:
-        raise ConfigError("engine", engine, "'compiled' needs the two-link arm plant "
-                          "(and nominal model) with a registered controller")
-    if engine == "python":
-        use_compiled = False
+        raise ConfigError("engine", engine, "'compiled' needs a registered controller and a "
+                          "plant (post-change plant, nominal model) that is the two-link "
+                          "arm or offers rigid_body_model()")
 
     nd = n_diag(m)
     out = {k: np.zeros((N, m)) for k in ("q", "dq", "u", "u_cmd", "q_meas", "dq_meas")}
@@ -305,7 +343,23 @@ def simulate(
     x = np.concatenate([q_init, dq_init])
     mem = memory.to_array()
     k0 = memory.k
-    if use_compiled:
+    if rigid is not None:
+        spec = spec_of(type(controller))
+        assert spec is not None
+        rb, rb2, nom = rigid
+        change_tau = opts.change_plant.tau_max if opts.change_plant is not None else \
+            plant.tau_max
+        status, n_run = rigid_closed_loop(
+            rb.topo, rb.body, rb.glob, rb2.topo, rb2.body, rb2.glob,
+            np.asarray(plant.tau_max, float), np.asarray(change_tau, float), k_change,
+            rigid_loop_ref(spec), controller.params_, controller.state_, nom.topo, nom.body,
+            nom.glob, controller.needs_model, t, qd, dqd, ddqd, dist,
+            opts.disturbance is not None, noise, noise.shape[0] > 1, opts.Ts, opts.substeps,
+            opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_lipschitz,
+            opts.saturate, opts.max_position, opts.max_velocity, x, k0, mem, True, N,
+            out["q"], out["dq"], out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"],
+            out_diag, np.zeros(m + 1))
+    elif use_compiled:
         spec = spec_of(type(controller))
         assert spec is not None
         arm = cast(TwoLinkArm, plant)  # _compiled_applies checked the types
