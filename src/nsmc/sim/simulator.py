@@ -530,7 +530,7 @@ def _broadcast(name: str, value: Any, B: int | None) -> list[Any]:
 
 
 def simulate_batch(
-    plants: TwoLinkArm | Sequence[TwoLinkArm],
+    plants: Plant | Sequence[Plant],
     controllers: Controller | Sequence[Controller],
     reference: Reference,
     duration: float,
@@ -538,11 +538,13 @@ def simulate_batch(
     options: SimOptions | None = None,
     initial_errors: Any = None,
     seeds: Sequence[int] | None = None,
-    change_plants: TwoLinkArm | Sequence[TwoLinkArm] | None = None,
+    change_plants: Plant | Sequence[Plant] | None = None,
     record: bool = True,
     stat_from: float | None = None,
 ) -> BatchResult:
-    """Run B two-link-arm scenarios as one compiled call over a leading batch axis.
+    """Run B scenarios as one compiled call over a leading batch axis: two-link arms,
+    or plants of one joint count that offer ``rigid_body_model()`` (URDF / Pinocchio
+    arms, the compiled rigid-body loop of :mod:`nsmc.sim.rigid_loop`).
 
     All runs share the reference, duration and sensor/timing options; plants,
     controllers (one class, same sizes), seeds, initial errors and post-change plants
@@ -572,18 +574,27 @@ def simulate_batch(
     else:
         ctrl_list = _broadcast("controllers", controllers, B)
     classes = {type(c) for c in ctrl_list}
-    if len(classes) != 1 or any(type(p) is not TwoLinkArm for p in plant_list):
+    arm_batch = all(type(p) is TwoLinkArm for p in plant_list)
+    models = None if arm_batch else [rigid_body_model(p) for p in plant_list]
+    m = 2 if arm_batch else int(plant_list[0].n_joints)
+    if len(classes) != 1 or not (arm_batch or all(
+            r is not None and r.n_joints == m for r in cast(list, models))):
         raise ConfigError("batch", sorted(c.__name__ for c in classes),
-                          "one controller class on two-link arm plants")
+                          "one controller class on two-link arm plants, or on plants of "
+                          "one joint count that offer rigid_body_model()")
     for c in ctrl_list:
         _check_sample_time(c, opts)
         if not _uses_builtin_step(c):
             raise ConfigError("batch", type(c).__name__,
                               "registered controllers (a Python step cannot run in the batch)")
-        if c.needs_model and type(getattr(c, "nominal", None)) is not TwoLinkArm:
+        if c.needs_model and arm_batch and type(getattr(c, "nominal", None)) is not TwoLinkArm:
             raise ConfigError(f"{c.name}.nominal", getattr(c, "nominal", None),
                               "a TwoLinkArm nominal model in a batch")
-    m = 2
+        if c.needs_model and not arm_batch:
+            nom = rigid_body_model(getattr(c, "nominal", None))
+            if nom is None or nom.n_joints != m:
+                raise ConfigError(f"{c.name}.nominal", getattr(c, "nominal", None),
+                                  f"a {m}-joint nominal model offering rigid_body_model()")
     N = run_samples(duration, opts, m, B)
     t = np.arange(N) * opts.Ts
     qd, dqd, ddqd = (np.ascontiguousarray(a) for a in reference.evaluate(t))
@@ -597,18 +608,29 @@ def simulate_batch(
     cp = np.stack(params)
     cs = np.stack(states)
     needs_model = ctrl_list[0].needs_model
-    pn = np.stack([cast(Any, c).nominal.p if needs_model else np.zeros(N_ARM_PARAMS)
-                   for c in ctrl_list])
-    pp = np.stack([p.p for p in plant_list])
-    tau1 = np.stack([np.asarray(p.tau_max, float) for p in plant_list])
     if change_plants is not None:
         after = _broadcast("change_plants", change_plants, B)
     elif opts.change_plant is not None:  # the same post-change plant for every run
         after = [opts.change_plant] * B
     else:
         after = plant_list
-    pp2 = np.stack([p.p for p in after])
+    tau1 = np.stack([np.asarray(p.tau_max, float) for p in plant_list])
     tau2 = np.stack([np.asarray(p.tau_max, float) for p in after])
+    if arm_batch:
+        pn = np.stack([cast(Any, c).nominal.p if needs_model else np.zeros(N_ARM_PARAMS)
+                       for c in ctrl_list])
+        pp = np.stack([p.p for p in plant_list])
+        pp2 = np.stack([p.p for p in after])
+    else:
+        rb1 = cast(list, models)
+        rb2 = [rigid_body_model(p) for p in after]
+        if any(r is None or r.n_joints != m for r in rb2):
+            raise ConfigError("change_plants", [type(p).__name__ for p in after],
+                              f"{m}-joint plants offering rigid_body_model()")
+        rbn = ([rigid_body_model(cast(Any, c).nominal) for c in ctrl_list] if needs_model
+               else rb1)
+        stacked = [np.stack([getattr(r, f) for r in rs]) for rs in (rb1, rb2, rbn)
+                   for f in ("topo", "body", "glob")]
     k_change = N + 1
     if opts.change_time is not None:
         k_change = int(np.searchsorted(t, opts.change_time - 1e-12))
@@ -635,13 +657,17 @@ def simulate_batch(
     k_stat = 0 if stat_from is None else int(np.searchsorted(t, stat_from - 1e-12))
     spec = spec_of(type(ctrl_list[0]))
     assert spec is not None
-    arm_closed_loop_batch(
-        pp, pp2, tau1, tau2, k_change, loop_ref(spec), cp, cs, pn, needs_model, t, qd, dqd,
-        ddqd, dist, opts.disturbance is not None, noise, noise.shape[1] > 1, opts.Ts,
-        opts.substeps, opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_lipschitz,
-        opts.saturate, opts.max_position, opts.max_velocity, x, 0, mem, record, k_stat,
-        out["q"], out["dq"], out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag,
-        stat, status, n_run)
+    common = (needs_model, t, qd, dqd, ddqd, dist, opts.disturbance is not None, noise,
+              noise.shape[1] > 1, opts.Ts, opts.substeps, opts.delay, opts.quant_step,
+              opts.velocity_mode, opts.levant_lipschitz, opts.saturate, opts.max_position,
+              opts.max_velocity, x, 0, mem, record, k_stat, out["q"], out["dq"], out["u"],
+              out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag, stat, status, n_run)
+    if arm_batch:
+        arm_closed_loop_batch(pp, pp2, tau1, tau2, k_change, loop_ref(spec), cp, cs, pn,
+                              *common)
+    else:
+        rigid_closed_loop_batch(*stacked[:6], tau1, tau2, k_change, rigid_loop_ref(spec), cp,
+                                cs, *stacked[6:], *common)
     for c, s_b in zip(ctrl_list, cs, strict=True):
         assert c.state_ is not None
         c.state_[...] = s_b
