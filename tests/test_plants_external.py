@@ -154,7 +154,8 @@ def test_mujoco_frictionloss_is_coulomb_level_while_sliding():
 
 
 def test_closed_loop_same_on_all_three_plants():
-    """NSMC on the analytic arm (compiled loop), Pinocchio and MuJoCo (Python loop)."""
+    """NSMC on the analytic arm (its compiled loop), Pinocchio (the compiled rigid-body
+    loop) and MuJoCo (the Python loop)."""
     pr = ARMS["paper_viscous"]
     ref = paper_reference()
     opts = SimOptions(Ts=0.002, substeps=4)
@@ -166,7 +167,8 @@ def test_closed_loop_same_on_all_three_plants():
                               options=opts, initial_error=[0.1, 0.1], seed=3)
         assert runs[name].success, runs[name].message
     assert runs["arm"].params["engine"] == "compiled"
-    assert runs["pinocchio"].params["engine"] == "python"
+    assert runs["pinocchio"].params["engine"] == "compiled"
+    assert runs["mujoco"].params["engine"] == "python"
     scale = np.max(np.abs(runs["arm"].u))
     for name in ("pinocchio", "mujoco"):
         np.testing.assert_allclose(runs[name].q, runs["arm"].q, rtol=0, atol=1e-8,

@@ -91,9 +91,9 @@ def _joint_kind(joint: Any) -> tuple[int, tuple[float, float, float]] | None:
         if tail in _AXES:
             return jtype, _AXES[tail]
     if name == "JointModelRevoluteUnaligned":
-        return REVOLUTE, tuple(float(a) for a in joint.axis)  # type: ignore[return-value]
+        return REVOLUTE, tuple(float(a) for a in joint.extract().axis)  # type: ignore[return-value]
     if name == "JointModelPrismaticUnaligned":
-        return PRISMATIC, tuple(float(a) for a in joint.axis)  # type: ignore[return-value]
+        return PRISMATIC, tuple(float(a) for a in joint.extract().axis)  # type: ignore[return-value]
     return None
 
 
