@@ -123,10 +123,10 @@ def _scenario(plant, **options):
 
 #: bounds on the engines' difference over these 0.4 s runs (measured: at most 3e-16 rad
 #: and 3e-15 of the torque scale on every plant and controller here). Longer runs stay
-#: at rounding level without discontinuous sensors (4 s: 5e-15 rad, 2e-14 of the
-#: torque), but with quantisation and Levant's sign together a last-place difference
-#: eventually flips a sign or a count and the runs part by the sensors' resolution
-#: (docs/performance.md)
+#: at rounding level without a quantising encoder (4 s: 5e-15 rad, 3e-12 of the
+#: torque), but with the encoder and the other sensor options together a last-place
+#: difference eventually flips a count or a sign and the runs part by the sensors'
+#: resolution (docs/performance.md)
 Q_TOL = 1e-10
 U_TOL = 1e-9
 
@@ -165,8 +165,8 @@ def test_engines_agree_model_based_with_every_option(plant):
 
     ref, opts, tau_max = _scenario(
         plant, delay=True, encoder_counts=2**20, noise_q=1e-5, noise_dq=1e-4, noise_seed=2,
-        velocity_estimator="levant", levant_lipschitz=50.0, saturate=True, disturbance=d, change_time=0.2,
-        change_plant=plant.changed(payload=0.5))
+        velocity_estimator="levant", levant_lipschitz=50.0, saturate=True, disturbance=d,
+        change_time=0.2, change_plant=plant.changed(payload=0.5))
     nominal = plant.nominal_copy(1.1)
     c, p = _assert_engines_agree(
         plant, lambda: ComputedTorque(nominal=nominal, n_joints=n, Kp=400.0, Kd=40.0), ref,

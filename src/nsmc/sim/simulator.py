@@ -61,9 +61,9 @@ from .loop import (
     state_status,
 )
 from .options import SimOptions
+from .result import BatchResult, LoopState, SimulationResult
 from .rigid_body import RigidBodyModel, rigid_body_model
 from .rigid_loop import rigid_closed_loop, rigid_closed_loop_batch, rigid_loop_ref
-from .result import BatchResult, LoopState, SimulationResult
 
 ENGINES = ("auto", "compiled", "python")
 
