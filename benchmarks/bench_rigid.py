@@ -35,8 +35,8 @@ import numpy as np
 from nsmc.compiled import kernel
 from nsmc.controllers import build_controller
 from nsmc.plants import robots
+from nsmc.plants.rigid_body import rb_rk4_step, rb_workspace
 from nsmc.sim import SimOptions, simulate, simulate_batch
-from nsmc.sim.rigid_body import rb_rk4_step, rb_workspace
 from nsmc.trajectories import QuinticPointToPoint
 
 WAYPOINTS = [[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],

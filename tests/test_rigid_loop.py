@@ -13,10 +13,10 @@ pin = pytest.importorskip("pinocchio")
 from nsmc.controllers import PD, ComputedTorque  # noqa: E402
 from nsmc.controllers.registry import build_controller  # noqa: E402
 from nsmc.errors import ConfigError  # noqa: E402
+from nsmc.plants import rigid_body as rb  # noqa: E402
 from nsmc.plants import robots  # noqa: E402
 from nsmc.plants.pinocchio_plant import PinocchioPlant  # noqa: E402
 from nsmc.sim import SimOptions, simulate, simulate_batch  # noqa: E402
-from nsmc.sim import rigid_body as rb  # noqa: E402
 from nsmc.trajectories import Sinusoid  # noqa: E402
 
 

@@ -599,9 +599,9 @@ class PinocchioPlant(PlantBase):
     # -- compiled dynamics --------------------------------------------------------------
     def rigid_body_model(self) -> Any:
         """This plant's dynamics as the arrays the compiled closed loop integrates
-        (:class:`nsmc.sim.rigid_body.RigidBodyModel`), or None where those kernels
+        (:class:`nsmc.plants.rigid_body.RigidBodyModel`), or None where those kernels
         would not compute what this plant does (see
-        :func:`nsmc.sim.rigid_body.from_pinocchio`); then runs use the Python engine."""
-        from ..sim.rigid_body import from_pinocchio
+        :func:`nsmc.plants.rigid_body.from_pinocchio`); then runs use the Python engine."""
+        from .rigid_body import from_pinocchio
 
         return from_pinocchio(self)

@@ -4,11 +4,11 @@ batched.
 The same sequence as :func:`nsmc.sim.loop.arm_closed_loop` (and the Python engine):
 the shared sensor, actuator and recording kernels of :mod:`nsmc.sim.loop`, the
 controller's registered step through a :class:`~nsmc.compiled.KernelRef`, and the
-plant's dynamics from its :class:`~nsmc.sim.rigid_body.RigidBodyModel` arrays
-(:func:`~nsmc.sim.rigid_body.rb_rk4_step`, :func:`~nsmc.sim.rigid_body.rb_crba` and
-:func:`~nsmc.sim.rigid_body.rb_bias` for a nominal model), so a whole run, controller
+plant's dynamics from its :class:`~nsmc.plants.rigid_body.RigidBodyModel` arrays
+(:func:`~nsmc.plants.rigid_body.rb_rk4_step`, :func:`~nsmc.plants.rigid_body.rb_crba` and
+:func:`~nsmc.plants.rigid_body.rb_bias` for a nominal model), so a whole run, controller
 included, is one compiled call. The KernelRef's key covers this file's callees in
-:mod:`nsmc.sim.loop` and :mod:`nsmc.sim.rigid_body` (an edit of either gives a new
+:mod:`nsmc.sim.loop` and :mod:`nsmc.plants.rigid_body` (an edit of either gives a new
 cache key).
 """
 
@@ -18,6 +18,7 @@ import numpy as np
 from numba import prange
 
 from ..compiled import KernelRef, kernel, source_files
+from ..plants.rigid_body import rb_bias, rb_crba, rb_rk4_step, rb_workspace
 from .loop import (
     STATUS_BAD_TORQUE,
     STATUS_OK,
@@ -26,7 +27,6 @@ from .loop import (
     sense,
     state_status,
 )
-from .rigid_body import rb_bias, rb_crba, rb_rk4_step, rb_workspace
 
 RIGID_KERNEL_SOURCES = tuple(source_files(rb_rk4_step, rb_crba, rb_bias, rb_workspace,
                                           sense, actuate, record_sample, state_status))

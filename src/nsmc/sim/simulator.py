@@ -21,7 +21,7 @@ picks the compiled one whenever it applies, which is decided by capability:
 * the plant (and the post-change plant, and a model-based controller's nominal
   model) is the analytic two-link arm (:class:`~nsmc.plants.two_link.TwoLinkArm`,
   its own compiled loop), or offers its dynamics as rigid-body arrays through
-  ``rigid_body_model()`` (:class:`~nsmc.sim.rigid_body.RigidBodyModel`; every
+  ``rigid_body_model()`` (:class:`~nsmc.plants.rigid_body.RigidBodyModel`; every
   :class:`~nsmc.plants.pinocchio_plant.PinocchioPlant` of revolute and prismatic
   joints does), run by :func:`~nsmc.sim.rigid_loop.rigid_closed_loop`.
 
@@ -45,6 +45,7 @@ from ..controllers.registry import spec_of
 from ..errors import ConfigError
 from ..io import to_jsonable
 from ..plants.base import Plant
+from ..plants.rigid_body import RigidBodyModel, rigid_body_model
 from ..plants.two_link import N_ARM_PARAMS, TwoLinkArm
 from ..trajectories import Reference
 from .loop import (
@@ -62,7 +63,6 @@ from .loop import (
 )
 from .options import SimOptions
 from .result import BatchResult, LoopState, SimulationResult
-from .rigid_body import RigidBodyModel, rigid_body_model
 from .rigid_loop import rigid_closed_loop, rigid_closed_loop_batch, rigid_loop_ref
 
 ENGINES = ("auto", "compiled", "python")

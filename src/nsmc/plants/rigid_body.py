@@ -1,5 +1,6 @@
 """Rigid-body dynamics of a fixed-base tree of 1-DOF joints, compiled (numba), for the
-compiled closed loop of arms that are not the analytic two-link arm.
+compiled closed loop of arms that are not the analytic two-link arm
+(:mod:`nsmc.sim.rigid_loop`).
 
 A :class:`RigidBodyModel` is a kinematic tree as three arrays, extracted from a
 ``pinocchio.Model`` (:func:`from_pinocchio`):
@@ -103,13 +104,14 @@ def from_pinocchio(plant: Any) -> RigidBodyModel | None:
     other than a revolute or prismatic one of one coordinate, joints not in Pinocchio's
     order of coordinates, a gravity with an angular part, or a subclass that redefines
     the plant's dynamics."""
-    from ..plants.pinocchio_plant import PinocchioPlant
-
-    if not isinstance(plant, PinocchioPlant):
+    # the class that offers the arrays: a subclass that redefines its dynamics (and not
+    # rigid_body_model with them) would not be what the arrays describe
+    owner = next((c for c in type(plant).__mro__ if "rigid_body_model" in vars(c)), None)
+    if owner is None:
         return None
     for name in ("advance", "forward_dynamics", "mass_matrix_into", "bias_into",
                  "_friction_into"):
-        if getattr(type(plant), name) is not getattr(PinocchioPlant, name):
+        if getattr(type(plant), name, None) is not getattr(owner, name, None):
             return None
     model = plant.model
     n = int(model.nv)
