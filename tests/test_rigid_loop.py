@@ -11,12 +11,14 @@ import pytest
 pin = pytest.importorskip("pinocchio")
 
 from nsmc.controllers import PD, ComputedTorque  # noqa: E402
-from nsmc.controllers.registry import build_controller  # noqa: E402
+from nsmc.controllers.registry import build_controller, spec_of  # noqa: E402
 from nsmc.errors import ConfigError  # noqa: E402
+from nsmc.experiments.cold_start import kernels_needed  # noqa: E402
 from nsmc.plants import rigid_body as rb  # noqa: E402
 from nsmc.plants import robots  # noqa: E402
 from nsmc.plants.pinocchio_plant import PinocchioPlant  # noqa: E402
-from nsmc.sim import SimOptions, simulate, simulate_batch  # noqa: E402
+from nsmc.sim import SimOptions, engine_for, simulate, simulate_batch  # noqa: E402
+from nsmc.sim.rigid_loop import rigid_closed_loop, rigid_loop_ref  # noqa: E402
 from nsmc.trajectories import Sinusoid  # noqa: E402
 
 
@@ -108,6 +110,12 @@ def test_rigid_body_model_refused_where_it_would_differ():
     assert r.params["engine"] == "python"
     with pytest.raises(ConfigError, match="engine"):
         simulate(own, PD(n_joints=6, Kp=50.0, Kd=5.0), ref, 0.01, engine="compiled")
+    assert engine_for(arm, PD(n_joints=6)) == "compiled"
+    assert engine_for(own, PD(n_joints=6)) == "python"
+    # the first-run notice looks for the kernel each plant will run
+    pd = PD(n_joints=6)
+    assert kernels_needed(arm, pd) == [(rigid_closed_loop, rigid_loop_ref(spec_of(PD)).key)]
+    assert kernels_needed(own, pd) == [(spec_of(PD).kernel, "")]
 
 
 # --- the closed loop against the Python engine ----------------------------------------

@@ -15,20 +15,25 @@ from typing import Any, TextIO
 from ..compiled import is_cached
 from ..controllers.registry import spec_of
 from ..plants import TwoLinkArm
+from ..plants.rigid_body import rigid_body_model
 from ..sim.loop import arm_closed_loop, loop_ref
+from ..sim.rigid_loop import rigid_closed_loop, rigid_loop_ref
 
 MESSAGE = "nsmc: compiling kernels (first run only)"
 
 
 def kernels_needed(plant: Any, controller: Any) -> list[tuple[Any, str]]:
     """(kernel, marker) pairs a run of ``controller`` on ``plant`` compiles: the arm's
-    closed loop specialised for the controller's step on the two-link arm, else the
-    step itself (nothing for a controller with no registered kernel)."""
+    closed loop specialised for the controller's step on the two-link arm, the
+    rigid-body loop so specialised on a plant that offers ``rigid_body_model()``, else
+    the step itself (nothing for a controller with no registered kernel)."""
     spec = spec_of(type(controller))
     if spec is None:
         return []
     if type(plant) is TwoLinkArm:
         return [(arm_closed_loop, loop_ref(spec).key)]
+    if rigid_body_model(plant) is not None:
+        return [(rigid_closed_loop, rigid_loop_ref(spec).key)]
     return [(spec.kernel, "")]
 
 

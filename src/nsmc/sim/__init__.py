@@ -2,7 +2,7 @@
 
 from .options import SimOptions
 from .result import BatchResult, LoopState, SimulationError, SimulationResult
-from .simulator import run_samples, simulate, simulate_batch
+from .simulator import engine_for, run_samples, simulate, simulate_batch
 
 __all__ = ["BatchResult", "LoopState", "SimOptions", "SimulationError", "SimulationResult",
-           "run_samples", "simulate", "simulate_batch"]
+           "engine_for", "run_samples", "simulate", "simulate_batch"]

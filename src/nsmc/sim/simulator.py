@@ -137,6 +137,17 @@ def _rigid_models(plant: Any, controller: Controller, opts: SimOptions
     return rb, rb2, nominal
 
 
+def engine_for(plant: Any, controller: Controller, options: SimOptions | None = None) -> str:
+    """The engine ``simulate(..., engine="auto")`` runs ``controller`` on ``plant``
+    with: ``"compiled"`` (the analytic arm's loop or the rigid-body loop, module
+    docstring) or ``"python"``; compiles nothing."""
+    opts = options if options is not None else SimOptions()
+    if _compiled_applies(plant, controller, opts) or \
+            _rigid_models(plant, controller, opts) is not None:
+        return "compiled"
+    return "python"
+
+
 #: what one run may allocate for its records, bytes, and integrate, RK4 steps (beyond
 #: either the run is refused before anything is allocated, with the estimate)
 MAX_RUN_BYTES = 8 * 2**30
