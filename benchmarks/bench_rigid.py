@@ -16,6 +16,12 @@ one run, repeats alternating between the figures (medians reported):
   all cores (numba ``prange``), runs per second, against the same 32 runs one after
   another through ``simulate()`` on the compiled engine.
 
+With ``--cold``, first the compile cost: in a fresh process with an empty numba cache,
+the first 10 ms UR5 run of each of ``pd``, ``nsmc_recommended``, ``computed_torque``
+and ``smc`` on the compiled engine (the first includes the rigid-body kernels, each
+later one its own specialisation of the loop and its step), then the same in a second
+process on that cache.
+
 Ratios are between figures of this run only.
 """
 
@@ -24,8 +30,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -120,6 +129,43 @@ def _serial_runs_per_s(runs: int, seconds: float) -> float:
     return runs / (time.perf_counter() - t0)
 
 
+COLD_KINDS = ("pd", "nsmc_recommended", "computed_torque", "smc")
+_COLD_SCRIPT = """
+import json, time
+from nsmc.controllers import build_controller
+from nsmc.plants import robots
+from nsmc.sim import simulate
+from nsmc.trajectories import Sinusoid
+plant = robots.ur5_plant()
+ref = Sinusoid(amplitude=(0.2,) * 6, frequency=(0.5,) * 6,
+               offset=(0.0, -1.2, 1.0, 0.0, 0.5, 0.0))
+out = {}
+for kind in KINDS:
+    c = build_controller(kind, plant, 0.002, reference=ref)
+    t = time.perf_counter()
+    r = simulate(plant, c, ref, 0.01, engine="compiled")
+    out[kind] = time.perf_counter() - t
+    assert r.success
+print(json.dumps(out))
+"""
+
+
+def cold_compile() -> dict[str, dict[str, float]]:
+    """First-run seconds per controller kind with an empty numba cache, then warm."""
+    folder = tempfile.mkdtemp(prefix="nsmc-cold-rigid-")
+    env = {**os.environ, "NUMBA_CACHE_DIR": folder}
+    script = _COLD_SCRIPT.replace("KINDS", repr(COLD_KINDS))
+    try:
+        runs = {}
+        for label in ("empty_cache", "warm_cache"):
+            done = subprocess.run([sys.executable, "-c", script], env=env, check=True,
+                                  capture_output=True, text=True)
+            runs[label] = json.loads(done.stdout.strip().splitlines()[-1])
+        return runs
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="also write every figure and repeat here")
@@ -130,7 +176,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch-seconds", type=float, default=2.0,
                     help="simulated seconds per batch run (default 2)")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--cold", action="store_true",
+                    help="also measure the first-run compile cost (empty numba cache)")
     args = ap.parse_args(argv)
+    cold = cold_compile() if args.cold else None
+    if cold is not None:
+        for label, times in cold.items():
+            print(f"first 10 ms UR5 run, {label}: " +
+                  ", ".join(f"{k} {v:.2f} s" for k, v in times.items()))
     # warm up: compile or load every kernel
     _rtf_simulate("compiled", 0.05)
     _rtf_simulate("python", 0.05)
@@ -164,6 +217,7 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps({"median": med, "ratios": ratios, "repeats": figures,
+                                   "cold_compile_s": cold,
                                    "args": vars(args), "cpus": os.cpu_count(),
                                    "python": sys.version.split()[0]}, indent=1))
     return 0

@@ -196,3 +196,19 @@ def test_batch_equals_simulate_bit_for_bit():
         assert r.params["engine"] == "compiled"
         assert np.array_equal(batch.q[b], r.q) and np.array_equal(batch.u[b], r.u)
         assert np.array_equal(batch.x_final[b], r.x_final)
+
+
+def test_continued_run_is_the_whole_run():
+    """On the rigid-body loop too, a run continued from a result is bit-identical to
+    the uninterrupted one (the loop's memories and the learned state carry over)."""
+    plant = generated_arm()
+    ref, opts, tau_max = _scenario(plant, noise_q=1e-5, delay=True)
+    c = build_controller("nsmc_recommended", plant, opts.Ts, reference=ref)
+    whole = simulate(plant, c, ref, 0.2, options=opts, initial_error=0.02, seed=1)
+    state_whole = c.state_.copy()
+    first = simulate(plant, c, ref, 0.1, options=opts, initial_error=0.02, seed=1)
+    second = simulate(plant, c, ref, 0.1, options=opts, continue_from=first)
+    assert whole.params["engine"] == second.params["engine"] == "compiled"
+    assert np.array_equal(np.concatenate([first.q, second.q]), whole.q)
+    assert np.array_equal(np.concatenate([first.u, second.u]), whole.u)
+    assert np.array_equal(c.state_, state_whole)
