@@ -35,10 +35,21 @@ def test_one_run_per_missing_loop(monkeypatch):
     assert [type(c) for _, c in todo] == [PD, SMC]
 
 
-@pytest.mark.parametrize("value, expected", [("0", 0), ("1", 0), ("2", 2), ("8", 3)])
+@pytest.mark.parametrize("value, expected", [("", 0), ("0", 0), ("1", 0), ("2", 2),
+                                             ("8", 3)])
 def test_workers_from_the_environment(monkeypatch, value, expected):
     monkeypatch.setenv(pc.WORKERS_ENV, value)
     assert pc.workers_wanted(3) == expected
+
+
+def test_off_unless_asked(monkeypatch):
+    monkeypatch.delenv(pc.WORKERS_ENV, raising=False)
+    assert pc.workers_wanted(5) == 0
+    monkeypatch.setenv(pc.WORKERS_ENV, "auto")
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    expected = min(cpus, 5)
+    assert pc.workers_wanted(5) == (expected if expected >= 2 else 0)
+    assert pc.workers_wanted(1) == 0
 
 
 def test_bad_worker_count_is_a_config_error(monkeypatch):

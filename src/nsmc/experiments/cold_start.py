@@ -4,9 +4,9 @@ missing closed loops compiled in parallel.
 A first run spends seconds compiling the closed loop and the controller's step before
 its first sample; without a word it looks hung. :func:`say_if_compiling` reads numba's
 cache index of the kernels the runs will use (no compilation, a file read each) and
-says so once if any is missing; with a warm cache it prints nothing. When two or more
-loops are missing it compiles them in worker processes first
-(:func:`nsmc.sim.precompile.precompile`; ``NSMC_COMPILE_WORKERS=0`` turns that off).
+says so once if any is missing; with a warm cache it prints nothing. With
+``NSMC_COMPILE_WORKERS`` set it then compiles the missing loops in worker processes
+(:func:`nsmc.sim.precompile.precompile`).
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ def say_if_compiling(runs: Iterable[tuple[Any, Any]], stream: TextIO | None = No
                      parallel: bool = True) -> bool:
     """Print :data:`MESSAGE` on ``stream`` (stderr) if a kernel some (plant,
     controller) run needs is not in numba's on-disk cache, then (``parallel``) compile
-    the missing loops in worker processes where two or more are missing; True if it
-    printed."""
+    the missing loops in worker processes if ``NSMC_COMPILE_WORKERS`` asks for them;
+    True if it printed."""
     todo = missing(list(runs))
     if not todo:
         return False

@@ -17,6 +17,7 @@ from typing import Any
 from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..io import output_folder
+from ..sim.precompile import precompile
 from ..sim.simulator import run_samples
 from .cold_start import say_if_compiling
 from .paper import (
@@ -97,8 +98,11 @@ def _run(args: argparse.Namespace) -> int:
     out = output_folder(args.out)
     # the runs' size is refused before the note on compiling, so bad input stays one line
     run_samples(scenario.duration, scenario.options(), 2)
+    runs = [(sc.plant, sc.controller) for sc in scenario.scenarios(controllers)]
     if not args.no_progress:
-        say_if_compiling((sc.plant, sc.controller) for sc in scenario.scenarios(controllers))
+        say_if_compiling(runs)  # and the missing loops in workers, if asked for
+    else:
+        precompile(runs)
     doc = reproduce(out, scenario, controllers, progress=not args.no_progress)
     print(f"nsmc reproduce: {len(controllers)} controllers, {scenario.duration:g} s simulated,"
           f" {doc['wall_time_s']:.1f} s wall time; wrote {out}/report.md")

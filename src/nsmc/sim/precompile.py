@@ -3,16 +3,20 @@
 Each registered controller class is its own cached specialisation of the compiled loop
 (docs/architecture.md); with an empty numba cache a command that runs several
 classes compiles them one after another. :func:`precompile` finds the specialisations
-numba's on-disk cache lacks (a read of its index files, no compilation) and, when two
-or more are missing and the machine has two or more CPUs, compiles them in worker
-processes (one one-sample run each, ``spawn`` start method), which write them into the
-shared cache; the command then loads them. Anything going wrong in a worker only
-means the command compiles that loop itself, as it would have anyway; so does a run
-that cannot be pickled (a Pinocchio plant holds its module).
+numba's on-disk cache lacks (a read of its index files, no compilation) and, when
+``NSMC_COMPILE_WORKERS`` asks for two or more workers and two or more loops are
+missing, compiles them in worker processes (one one-sample run each, ``spawn`` start
+method), which write them into the shared cache; the command then loads them.
+Anything going wrong in a worker only means the command compiles that loop itself, as
+it would have anyway; so does a run that cannot be pickled (a Pinocchio plant holds
+its module).
 
-``NSMC_COMPILE_WORKERS`` sets the number of worker processes (default: the CPUs
-available, at most the loops missing); ``0`` or ``1`` compiles in the command's own
-process, as before.
+``NSMC_COMPILE_WORKERS`` sets the number of worker processes (at most the loops
+missing; ``auto``: the CPUs this process may use). Unset, ``0`` or ``1``: the command
+compiles in its own process. It is off by default: on the 2-core machine of
+docs/performance.md, shared with other work, it did not shorten a cold
+``nsmc reproduce --quick`` (the workers only take CPU time the rest of the machine
+was using, and each compiles the kernels all loops share again).
 """
 
 from __future__ import annotations
@@ -68,20 +72,23 @@ def missing(runs: Iterable[tuple[Any, Any]]) -> list[tuple[Any, Any]]:
 
 
 def workers_wanted(n_missing: int) -> int:
-    """Worker processes for ``n_missing`` loops: ``NSMC_COMPILE_WORKERS`` if set (an
-    integer >= 0, else ConfigError), else the CPUs this process may use; at most
-    n_missing; 0 when fewer than two would run."""
-    raw = os.environ.get(WORKERS_ENV)
-    if raw is not None:
+    """Worker processes for ``n_missing`` loops: ``NSMC_COMPILE_WORKERS`` (an integer
+    >= 0 or ``auto``, the CPUs this process may use; else ConfigError; unset or empty:
+    0), at most n_missing; 0 when fewer than two would run."""
+    raw = os.environ.get(WORKERS_ENV, "").strip()
+    if raw == "auto":
+        affinity = getattr(os, "sched_getaffinity", None)
+        wanted = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+    elif raw:
         try:
             wanted = int(raw)
         except ValueError:
             wanted = -1
         if wanted < 0:
-            raise ConfigError(WORKERS_ENV, raw, "an integer >= 0 (0 or 1: no workers)")
+            raise ConfigError(WORKERS_ENV, raw,
+                              "an integer >= 0 (0 or 1: no workers) or 'auto'")
     else:
-        affinity = getattr(os, "sched_getaffinity", None)
-        wanted = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+        wanted = 0
     wanted = min(wanted, n_missing)
     return wanted if wanted >= 2 else 0
 
