@@ -15,7 +15,8 @@ import sys
 from collections.abc import Iterable
 from typing import Any, TextIO
 
-from ..sim.precompile import loops_needed, missing, precompile
+from ..compiled import is_cached
+from ..sim.precompile import loops_needed, precompile
 
 MESSAGE = "nsmc: compiling kernels (first run only)"
 
@@ -32,7 +33,15 @@ def say_if_compiling(runs: Iterable[tuple[Any, Any]], stream: TextIO | None = No
     controller) run needs is not in numba's on-disk cache, then (``parallel``) compile
     the missing loops in worker processes if ``NSMC_COMPILE_WORKERS`` asks for them;
     True if it printed."""
-    todo = missing(list(runs))
+    seen: set[tuple[int, str]] = set()
+    todo = []
+    for plant, controller in runs:
+        for fn, marker in kernels_needed(plant, controller):
+            if (id(fn), marker) in seen:
+                continue
+            seen.add((id(fn), marker))
+            if is_cached(fn, marker) is False:  # None: not known, say nothing
+                todo.append((plant, controller))
     if not todo:
         return False
     print(MESSAGE, file=stream if stream is not None else sys.stderr, flush=True)
