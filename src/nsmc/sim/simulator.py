@@ -13,10 +13,23 @@ Timing (as Drake's discrete systems and MuJoCo's frame_skip):
   bounds or a non-finite torque ends the run with ``success=False`` and a message
   (no exception escapes a sweep).
 
-Two engines run this same sequence: a compiled loop for the analytic two-link arm
-with any built-in controller (``engine="compiled"``), and a Python loop for any plant
-and controller (``engine="python"``). ``engine="auto"`` picks the compiled one
-whenever it applies.
+Two engines run this same sequence: a compiled loop (``engine="compiled"``) and a
+Python loop for any plant and controller (``engine="python"``). ``engine="auto"``
+picks the compiled one whenever it applies, which is decided by capability:
+
+* the controller's step is its registered compiled kernel (not a Python override);
+* the plant (and the post-change plant, and a model-based controller's nominal
+  model) is the analytic two-link arm (:class:`~nsmc.plants.two_link.TwoLinkArm`,
+  its own compiled loop), or offers its dynamics as rigid-body arrays through
+  ``rigid_body_model()`` (:class:`~nsmc.plants.rigid_body.RigidBodyModel`; every
+  :class:`~nsmc.plants.pinocchio_plant.PinocchioPlant` of revolute and prismatic
+  joints does), run by :func:`~nsmc.sim.rigid_loop.rigid_closed_loop`.
+
+On the analytic arm both engines agree bit for bit. On a rigid-body tree the compiled
+loop computes Pinocchio's algorithms with its own arithmetic order (its ABA, CRBA
+and RNEA agree with Pinocchio's to about 1e-15 relative), so the two engines agree to
+rounding, amplified by the closed loop over a run (tests/test_rigid_loop.py states
+the bounds).
 """
 
 from __future__ import annotations
@@ -32,6 +45,7 @@ from ..controllers.registry import spec_of
 from ..errors import ConfigError
 from ..io import to_jsonable
 from ..plants.base import Plant
+from ..plants.rigid_body import RigidBodyModel, rigid_body_model
 from ..plants.two_link import N_ARM_PARAMS, TwoLinkArm
 from ..trajectories import Reference
 from .loop import (
@@ -49,6 +63,7 @@ from .loop import (
 )
 from .options import SimOptions
 from .result import BatchResult, LoopState, SimulationResult
+from .rigid_loop import rigid_closed_loop, rigid_closed_loop_batch, rigid_loop_ref
 
 ENGINES = ("auto", "compiled", "python")
 
@@ -98,6 +113,39 @@ def _compiled_applies(plant: Any, controller: Controller, opts: SimOptions) -> b
     if controller.needs_model and type(getattr(controller, "nominal", None)) is not TwoLinkArm:
         return False
     return opts.change_plant is None or type(opts.change_plant) is TwoLinkArm
+
+
+def _rigid_models(plant: Any, controller: Controller, opts: SimOptions
+                  ) -> tuple[RigidBodyModel, RigidBodyModel, RigidBodyModel] | None:
+    """(plant, post-change plant, nominal) rigid-body arrays if the rigid-body compiled
+    loop applies (module docstring), else None. The nominal is the plant's own arrays
+    for a controller without a model (unused then)."""
+    if not _uses_builtin_step(controller):
+        return None
+    m = int(plant.n_joints)
+    rb = rigid_body_model(plant)
+    if rb is None or rb.n_joints != m:
+        return None
+    rb2 = rb if opts.change_plant is None else rigid_body_model(opts.change_plant)
+    if rb2 is None or rb2.n_joints != m:
+        return None
+    nominal = rb
+    if controller.needs_model:
+        nominal = rigid_body_model(getattr(controller, "nominal", None))  # type: ignore[assignment]
+        if nominal is None or nominal.n_joints != m:
+            return None
+    return rb, rb2, nominal
+
+
+def engine_for(plant: Any, controller: Controller, options: SimOptions | None = None) -> str:
+    """The engine ``simulate(..., engine="auto")`` runs ``controller`` on ``plant``
+    with: ``"compiled"`` (the analytic arm's loop or the rigid-body loop, module
+    docstring) or ``"python"``; compiles nothing."""
+    opts = options if options is not None else SimOptions()
+    if _compiled_applies(plant, controller, opts) or \
+            _rigid_models(plant, controller, opts) is not None:
+        return "compiled"
+    return "python"
 
 
 #: what one run may allocate for its records, bytes, and integrate, RK4 steps (beyond
@@ -292,12 +340,13 @@ def simulate(
     dist = _disturbance_array(opts, t, m)
     noise = _noise_array(opts, N, m, skip=memory.k)
 
-    use_compiled = _compiled_applies(plant, controller, opts)
+    use_arm = engine != "python" and _compiled_applies(plant, controller, opts)
+    rigid = None if use_arm or engine == "python" else _rigid_models(plant, controller, opts)
+    use_compiled = use_arm or rigid is not None
     if engine == "compiled" and not use_compiled:
-        raise ConfigError("engine", engine, "'compiled' needs the two-link arm plant "
-                          "(and nominal model) with a registered controller")
-    if engine == "python":
-        use_compiled = False
+        raise ConfigError("engine", engine, "'compiled' needs a registered controller and a "
+                          "plant (post-change plant, nominal model) that is the two-link "
+                          "arm or offers rigid_body_model()")
 
     nd = n_diag(m)
     out = {k: np.zeros((N, m)) for k in ("q", "dq", "u", "u_cmd", "q_meas", "dq_meas")}
@@ -305,7 +354,23 @@ def simulate(
     x = np.concatenate([q_init, dq_init])
     mem = memory.to_array()
     k0 = memory.k
-    if use_compiled:
+    if rigid is not None:
+        spec = spec_of(type(controller))
+        assert spec is not None
+        rb, rb2, nom = rigid
+        change_tau = opts.change_plant.tau_max if opts.change_plant is not None else \
+            plant.tau_max
+        status, n_run = rigid_closed_loop(
+            rb.topo, rb.body, rb.glob, rb2.topo, rb2.body, rb2.glob,
+            np.asarray(plant.tau_max, float), np.asarray(change_tau, float), k_change,
+            rigid_loop_ref(spec), controller.params_, controller.state_, nom.topo, nom.body,
+            nom.glob, controller.needs_model, t, qd, dqd, ddqd, dist,
+            opts.disturbance is not None, noise, noise.shape[0] > 1, opts.Ts, opts.substeps,
+            opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_lipschitz,
+            opts.saturate, opts.max_position, opts.max_velocity, x, k0, mem, True, N,
+            out["q"], out["dq"], out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"],
+            out_diag, np.zeros(m + 1))
+    elif use_compiled:
         spec = spec_of(type(controller))
         assert spec is not None
         arm = cast(TwoLinkArm, plant)  # _compiled_applies checked the types
@@ -476,7 +541,7 @@ def _broadcast(name: str, value: Any, B: int | None) -> list[Any]:
 
 
 def simulate_batch(
-    plants: TwoLinkArm | Sequence[TwoLinkArm],
+    plants: Plant | Sequence[Plant],
     controllers: Controller | Sequence[Controller],
     reference: Reference,
     duration: float,
@@ -484,11 +549,13 @@ def simulate_batch(
     options: SimOptions | None = None,
     initial_errors: Any = None,
     seeds: Sequence[int] | None = None,
-    change_plants: TwoLinkArm | Sequence[TwoLinkArm] | None = None,
+    change_plants: Plant | Sequence[Plant] | None = None,
     record: bool = True,
     stat_from: float | None = None,
 ) -> BatchResult:
-    """Run B two-link-arm scenarios as one compiled call over a leading batch axis.
+    """Run B scenarios as one compiled call over a leading batch axis: two-link arms,
+    or plants of one joint count that offer ``rigid_body_model()`` (URDF / Pinocchio
+    arms, the compiled rigid-body loop of :mod:`nsmc.sim.rigid_loop`).
 
     All runs share the reference, duration and sensor/timing options; plants,
     controllers (one class, same sizes), seeds, initial errors and post-change plants
@@ -518,18 +585,27 @@ def simulate_batch(
     else:
         ctrl_list = _broadcast("controllers", controllers, B)
     classes = {type(c) for c in ctrl_list}
-    if len(classes) != 1 or any(type(p) is not TwoLinkArm for p in plant_list):
+    arm_batch = all(type(p) is TwoLinkArm for p in plant_list)
+    models = None if arm_batch else [rigid_body_model(p) for p in plant_list]
+    m = 2 if arm_batch else int(plant_list[0].n_joints)
+    if len(classes) != 1 or not (arm_batch or all(
+            r is not None and r.n_joints == m for r in cast(list, models))):
         raise ConfigError("batch", sorted(c.__name__ for c in classes),
-                          "one controller class on two-link arm plants")
+                          "one controller class on two-link arm plants, or on plants of "
+                          "one joint count that offer rigid_body_model()")
     for c in ctrl_list:
         _check_sample_time(c, opts)
         if not _uses_builtin_step(c):
             raise ConfigError("batch", type(c).__name__,
                               "registered controllers (a Python step cannot run in the batch)")
-        if c.needs_model and type(getattr(c, "nominal", None)) is not TwoLinkArm:
+        if c.needs_model and arm_batch and type(getattr(c, "nominal", None)) is not TwoLinkArm:
             raise ConfigError(f"{c.name}.nominal", getattr(c, "nominal", None),
                               "a TwoLinkArm nominal model in a batch")
-    m = 2
+        if c.needs_model and not arm_batch:
+            nom = rigid_body_model(getattr(c, "nominal", None))
+            if nom is None or nom.n_joints != m:
+                raise ConfigError(f"{c.name}.nominal", getattr(c, "nominal", None),
+                                  f"a {m}-joint nominal model offering rigid_body_model()")
     N = run_samples(duration, opts, m, B)
     t = np.arange(N) * opts.Ts
     qd, dqd, ddqd = (np.ascontiguousarray(a) for a in reference.evaluate(t))
@@ -543,18 +619,29 @@ def simulate_batch(
     cp = np.stack(params)
     cs = np.stack(states)
     needs_model = ctrl_list[0].needs_model
-    pn = np.stack([cast(Any, c).nominal.p if needs_model else np.zeros(N_ARM_PARAMS)
-                   for c in ctrl_list])
-    pp = np.stack([p.p for p in plant_list])
-    tau1 = np.stack([np.asarray(p.tau_max, float) for p in plant_list])
     if change_plants is not None:
         after = _broadcast("change_plants", change_plants, B)
     elif opts.change_plant is not None:  # the same post-change plant for every run
         after = [opts.change_plant] * B
     else:
         after = plant_list
-    pp2 = np.stack([p.p for p in after])
+    tau1 = np.stack([np.asarray(p.tau_max, float) for p in plant_list])
     tau2 = np.stack([np.asarray(p.tau_max, float) for p in after])
+    if arm_batch:
+        pn = np.stack([cast(Any, c).nominal.p if needs_model else np.zeros(N_ARM_PARAMS)
+                       for c in ctrl_list])
+        pp = np.stack([p.p for p in plant_list])
+        pp2 = np.stack([p.p for p in after])
+    else:
+        rb1 = cast(list, models)
+        rb2 = [rigid_body_model(p) for p in after]
+        if any(r is None or r.n_joints != m for r in rb2):
+            raise ConfigError("change_plants", [type(p).__name__ for p in after],
+                              f"{m}-joint plants offering rigid_body_model()")
+        rbn = ([rigid_body_model(cast(Any, c).nominal) for c in ctrl_list] if needs_model
+               else rb1)
+        stacked = [np.stack([getattr(r, f) for r in rs]) for rs in (rb1, rb2, rbn)
+                   for f in ("topo", "body", "glob")]
     k_change = N + 1
     if opts.change_time is not None:
         k_change = int(np.searchsorted(t, opts.change_time - 1e-12))
@@ -581,13 +668,17 @@ def simulate_batch(
     k_stat = 0 if stat_from is None else int(np.searchsorted(t, stat_from - 1e-12))
     spec = spec_of(type(ctrl_list[0]))
     assert spec is not None
-    arm_closed_loop_batch(
-        pp, pp2, tau1, tau2, k_change, loop_ref(spec), cp, cs, pn, needs_model, t, qd, dqd,
-        ddqd, dist, opts.disturbance is not None, noise, noise.shape[1] > 1, opts.Ts,
-        opts.substeps, opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_lipschitz,
-        opts.saturate, opts.max_position, opts.max_velocity, x, 0, mem, record, k_stat,
-        out["q"], out["dq"], out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag,
-        stat, status, n_run)
+    common = (needs_model, t, qd, dqd, ddqd, dist, opts.disturbance is not None, noise,
+              noise.shape[1] > 1, opts.Ts, opts.substeps, opts.delay, opts.quant_step,
+              opts.velocity_mode, opts.levant_lipschitz, opts.saturate, opts.max_position,
+              opts.max_velocity, x, 0, mem, record, k_stat, out["q"], out["dq"], out["u"],
+              out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag, stat, status, n_run)
+    if arm_batch:
+        arm_closed_loop_batch(pp, pp2, tau1, tau2, k_change, loop_ref(spec), cp, cs, pn,
+                              *common)
+    else:
+        rigid_closed_loop_batch(*stacked[:6], tau1, tau2, k_change, rigid_loop_ref(spec), cp,
+                                cs, *stacked[6:], *common)
     for c, s_b in zip(ctrl_list, cs, strict=True):
         assert c.state_ is not None
         c.state_[...] = s_b
