@@ -3,7 +3,9 @@
 The grid is arm x scenario x controller x seed:
 
 * arms: the standard arm registry (:mod:`nsmc.plants.arms`, ``docs/arms.md``), each with
-  its own reference, sample time and torque limits;
+  its own reference, sample time and torque limits, and optionally a generated
+  population (``population:N[:SEED]``: :func:`nsmc.plants.population`), each of its
+  arms recorded with the spec that regenerates it (:func:`expand_arms`);
 * scenarios: the suite-scenario registry (:mod:`.suite_scenarios`);
 * controllers: every registered preset (:func:`nsmc.controllers.registry.presets`),
   each built for the arm by its own sizing rule from the arm's limits and reference
@@ -24,7 +26,8 @@ one. Each run writes ``runs/<id>.npz`` (compressed; the trajectories from which 
 table number is recomputed) and then ``points/<id>.json`` (its metrics and exact
 config), each atomically; a run whose files exist is not run again, so a killed suite
 resumes with nothing lost or duplicated. At the end: ``suite.json``, ``suite.csv``
-(one row per run and joint), ``leaderboard.md`` and the figures.
+(one row per run and joint), ``suite.parquet`` (the same columns; with pyarrow),
+``leaderboard.md``, ``leaderboard.html`` and the figures.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import hashlib
 import io
 import json
 import math
+import re
 import threading
 import time
 from collections.abc import Sequence
@@ -48,7 +52,14 @@ import numpy as np
 from .. import __version__
 from ..controllers.registry import build_controller, preset, presets, spec_of
 from ..errors import ConfigError
-from ..io import atomic_write_text, output_folder, remove_stale_temporaries, to_jsonable, write_json
+from ..io import (
+    atomic_path,
+    atomic_write_text,
+    output_folder,
+    remove_stale_temporaries,
+    to_jsonable,
+    write_json,
+)
 from ..metrics import cycle_rms_error, evaluate
 from ..sim import SimOptions, SimulationResult, simulate_batch
 from .pipeline import Scenario, covers
@@ -116,7 +127,7 @@ class Mode:
     cycles_model_arms: float
 
 
-FULL = Mode("full", seeds=5, cycles=5, min_duration=20.0, cycles_model_arms=2)
+FULL = Mode("full", seeds=10, cycles=5, min_duration=20.0, cycles_model_arms=2)
 QUICK = Mode("quick", seeds=1, cycles=2, min_duration=0.0, cycles_model_arms=0.5)
 
 
@@ -130,13 +141,96 @@ class Plan:
     scenarios: dict[str, dict[str, Any]]
     controllers: list[str]
     mode: Mode
+    #: the effort budget of the leaderboard's ranking: this multiple of the chattering
+    #: of the smoothest tracking controller of each cell (suite_report)
+    effort_budget: float = 10.0
 
 
 # --- arms ----------------------------------------------------------------------------
+#: an arms item that asks for a generated population: population:N[:SEED]
+POPULATION_SPEC = re.compile(r"^population:(\d+)(?::(\d+))?$")
+#: at most this many generated arms per suite
+POPULATION_MAX = 1000
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
 def _arm_registry() -> dict[str, Any]:
     from ..plants.arms import arms
 
     return arms()
+
+
+def _population_generator() -> Any:
+    """:func:`nsmc.plants.population` (imported when asked for), or a ConfigError that
+    says it is not in this installation."""
+    try:
+        from .. import plants
+        gen = getattr(plants, "population", None)
+    except ImportError:
+        gen = None
+    if not callable(gen):
+        raise ConfigError("--arms", "population", "the population generator is unavailable "
+                          "in this installation (nsmc.plants.population); use registered "
+                          "arm names")
+    return gen
+
+
+@functools.lru_cache(maxsize=16)
+def _population(spec: str) -> tuple[Any, ...]:
+    m = POPULATION_SPEC.match(spec)
+    if m is None:
+        raise ConfigError("--arms", spec, "population:N or population:N:SEED")
+    n, seed = int(m.group(1)), int(m.group(2) or 0)
+    return tuple(_population_generator()(n, seed))
+
+
+def expand_arms(items: Sequence[str] | None) -> dict[str, str | None]:
+    """Arm name -> its source: None for a registered arm, the ``population:N:SEED`` spec
+    for a generated one (a worker regenerates it from the spec).
+
+    ``items``: registered names and ``population:N[:SEED]`` (SEED 0 by default); None:
+    every registered arm. Population items alone run beside every registered arm; with
+    names, beside those.
+    """
+    registry = list(_arm_registry())
+    if items is None:
+        return dict.fromkeys(registry)
+    names = [i for i in items if not i.startswith("population")]
+    specs = [i for i in items if i.startswith("population")]
+    bad = next((n for n in names if n not in registry), None)
+    if bad is not None or not items:
+        raise ConfigError("--arms", bad if bad is not None else ",".join(items),
+                          f"comma-separated names from: {', '.join(registry)}, or "
+                          f"population:N[:SEED]")
+    out: dict[str, str | None] = dict.fromkeys(names or registry)
+    for item in specs:
+        m = POPULATION_SPEC.match(item)
+        if m is None or not 1 <= int(m.group(1)) <= POPULATION_MAX:
+            raise ConfigError("--arms", item, f"population:N[:SEED] with 1 <= N <= "
+                                              f"{POPULATION_MAX} and SEED an integer >= 0")
+        spec = f"population:{int(m.group(1))}:{int(m.group(2) or 0)}"
+        generated = _population(spec)
+        for a in generated:
+            name = getattr(a, "name", None)
+            if not (isinstance(name, str) and _SAFE_NAME.match(name)) or name in out:
+                raise ConfigError("--arms", item, f"a generator whose arms have distinct "
+                                                  f"names of letters, digits, _ and - "
+                                                  f"(got {name!r})")
+            out[name] = spec
+    return out
+
+
+def arm_preset(name: str, source: str | None = None) -> Any:
+    """The :class:`~nsmc.plants.arms.ArmPreset` of ``name``: registered (``source``
+    None) or generated by the population spec ``source``."""
+    if source is None:
+        from ..plants.arms import arm
+
+        return arm(name)
+    for a in _population(source):
+        if a.name == name:
+            return a
+    raise ConfigError("--arms", name, f"an arm of {source}")
 
 
 def compiled_arm(plant: Any) -> bool:
@@ -146,17 +240,16 @@ def compiled_arm(plant: Any) -> bool:
     return type(plant) is TwoLinkArm
 
 
-def arm_context(name: str, mode: Mode) -> ArmContext:
-    """The arm ``name`` as the scenarios see it in ``mode`` (cached per thread: a plant
-    keeps scratch data, e.g. Pinocchio's, that two threads must not share)."""
-    return _arm_context(name, mode, threading.get_ident())
+def arm_context(name: str, mode: Mode, source: str | None = None) -> ArmContext:
+    """The arm ``name`` (of ``source``: :func:`arm_preset`) as the scenarios see it in
+    ``mode`` (cached per thread: a plant keeps scratch data, e.g. Pinocchio's, that two
+    threads must not share)."""
+    return _arm_context(name, mode, source, threading.get_ident())
 
 
 @functools.lru_cache(maxsize=64)
-def _arm_context(name: str, mode: Mode, thread: int) -> ArmContext:
-    from ..plants.arms import arm
-
-    a = arm(name)
+def _arm_context(name: str, mode: Mode, source: str | None, thread: int) -> ArmContext:
+    a = arm_preset(name, source)
     plant = a.make_plant()
     reference = a.make_reference()
     period = float(a.period)
@@ -180,6 +273,9 @@ def _options(ctx: ArmContext, setup: ScenarioSetup, seed: int = 0) -> SimOptions
     kw: dict[str, Any] = {"Ts": ctx.Ts, "substeps": substeps_for(ctx.Ts, ctx.compiled)}
     kw.update(setup.options)
     kw["noise_seed"] = int(seed)
+    d = kw.get("disturbance")
+    if d is not None and hasattr(d, "for_seed"):  # random torque noise: the run's stream
+        kw["disturbance"] = d.for_seed(int(seed))
     return SimOptions(**kw)
 
 
@@ -207,12 +303,13 @@ def _build(ctx: ArmContext, setup: ScenarioSetup, controller: str) -> Any:
 
 # --- planning ------------------------------------------------------------------------
 def run_config(ctx: ArmContext, setup: ScenarioSetup, scenario: str, controller_name: str,
-               seed: int, controller: Any) -> dict[str, Any]:
+               seed: int, controller: Any, source: str | None = None) -> dict[str, Any]:
     """Everything that defines one run, as JSON data (recorded with it, and hashed into
     its id: a changed sizing rule, option, magnitude or controller kernel is a new
-    run)."""
+    run; a generated arm's population spec too)."""
+    extra = {} if source is None else {"arm_source": source}
     return to_jsonable({
-        "arm": ctx.name, "scenario": scenario, "controller": controller_name,
+        **extra, "arm": ctx.name, "scenario": scenario, "controller": controller_name,
         "seed": seed, "initial_error": initial_error(seed, int(ctx.plant.n_joints)),
         "duration": run_duration(ctx, setup), "scenario_setup": setup.describe,
         "nominal_scale": setup.nominal_scale, "options": _options(ctx, setup, seed).to_dict(),
@@ -247,17 +344,21 @@ def parse_names(value: str | None, known: Sequence[str], option: str) -> list[st
     return list(dict.fromkeys(names))
 
 
-def plan(arms: Sequence[str], scenarios: Sequence[str], controllers: Sequence[str],
-         mode: Mode) -> Plan:
-    """Every cell of the grid, each either to run or not applicable (with the reason)."""
+def plan(arms: Sequence[str] | dict[str, str | None], scenarios: Sequence[str],
+         controllers: Sequence[str], mode: Mode) -> Plan:
+    """Every cell of the grid, each either to run or not applicable (with the reason).
+
+    ``arms``: registered names, or name -> source (:func:`expand_arms`)."""
     cells: list[dict[str, Any]] = []
     na: list[dict[str, Any]] = []
     arm_info: dict[str, dict[str, Any]] = {}
-    registry = _arm_registry()
-    for a in arms:
-        ctx = arm_context(a, mode)
-        preset_a = registry[a]
+    sources = dict(arms) if isinstance(arms, dict) else dict.fromkeys(arms)
+    for a, source in sources.items():
+        ctx = arm_context(a, mode, source)
+        preset_a = arm_preset(a, source)
         arm_info[a] = {
+            "group": "standard" if source is None else "population",
+            "population": source,
             "title": preset_a.title, "source": preset_a.source, "Ts": ctx.Ts,
             "period": ctx.period, "duration": ctx.duration, "n_joints": int(ctx.plant.n_joints),
             "tau_max": np.asarray(ctx.plant.tau_max, float).tolist(),
@@ -286,8 +387,10 @@ def plan(arms: Sequence[str], scenarios: Sequence[str], controllers: Sequence[st
                     continue
                 seeds = list(range(mode.seeds))
                 cells.append({
-                    "arm": a, "scenario": s, "controller": c, "seeds": seeds,
-                    "ids": [run_id(run_config(ctx, setup, s, c, sd, built)) for sd in seeds],
+                    "arm": a, "arm_source": source, "scenario": s, "controller": c,
+                    "seeds": seeds,
+                    "ids": [run_id(run_config(ctx, setup, s, c, sd, built, source))
+                            for sd in seeds],
                     "needs_model": bool(built.needs_model)})
     return Plan(cells, na, arm_info,
                 {s: {"description": suite_scenario(s).description,
@@ -305,7 +408,8 @@ def _joint_names(plant: Any) -> list[str]:
 def _scenario(ctx: ArmContext, setup: ScenarioSetup, cell: dict[str, Any], seed: int,
               rid: str) -> Scenario:
     controller = _build(ctx, setup, cell["controller"])
-    config = run_config(ctx, setup, cell["scenario"], cell["controller"], seed, controller)
+    config = run_config(ctx, setup, cell["scenario"], cell["controller"], seed, controller,
+                        cell.get("arm_source"))
     if run_id(config) != rid:  # the worker must build what the plan named
         raise RuntimeError(f"run {rid}: the worker built another config ({run_id(config)})")
     return Scenario(name=rid, plant=ctx.plant, controller=controller,
@@ -322,7 +426,7 @@ def run_cell(cell: dict[str, Any], mode: Mode, out_dir: str) -> int:
             if not run_done(out, i)]
     if not todo:
         return 0
-    ctx = arm_context(cell["arm"], mode)
+    ctx = arm_context(cell["arm"], mode, cell.get("arm_source"))
     setup = suite_scenario(cell["scenario"]).apply(ctx)
     scenarios = [_scenario(ctx, setup, cell, sd, rid) for sd, rid in todo]
     t0 = time.perf_counter()
@@ -343,6 +447,8 @@ def _run_batch(scenarios: list[Scenario]) -> list[SimulationResult] | None:
     """The scenarios (same arm, options but the noise seed, controller kind) as one
     compiled batch, or None where the batch does not apply."""
     first = scenarios[0]
+    if len({repr(sc.options.disturbance) for sc in scenarios}) > 1:
+        return None  # a disturbance per run (seeded torque noise): one run at a time
     opts = replace(first.options, noise_seed=0)  # the batch seeds each run's noise itself
     try:
         batch = simulate_batch(cast(Any, first.plant), [sc.controller for sc in scenarios],
@@ -411,18 +517,24 @@ def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
               scenarios: Sequence[str] | None = None,
               controllers: Sequence[str] | None = None, mode: Mode = FULL,
               scheduler: str = "processes", workers: int | None = None,
-              progress: bool = True, figures: bool = True) -> dict[str, Any]:
+              progress: bool = True, figures: bool = True,
+              effort_budget: float | None = None) -> dict[str, Any]:
     """Run (or resume) the suite into ``out_dir``; returns the suite document.
 
-    ``arms``, ``scenarios``, ``controllers``: names (None: every registered one).
+    ``arms``: registered names and ``population:N[:SEED]`` items (:func:`expand_arms`);
+    ``scenarios``, ``controllers``: names (None: every registered one).
+    ``effort_budget``: the leaderboard's budget factor (None: :attr:`Plan.effort_budget`).
     """
     out = output_folder(out_dir)
     check_scheduler(scheduler)
-    arm_names = list(arms) if arms is not None else list(_arm_registry())
+    check_effort_budget(effort_budget)
+    arm_names = expand_arms(arms)
     scen_names = list(scenarios) if scenarios is not None else list(suite_scenarios())
     ctrl_names = list(controllers) if controllers is not None else list(presets())
     t_start = time.perf_counter()
     p = plan(arm_names, scen_names, ctrl_names, mode)
+    if effort_budget is not None:
+        p = replace(p, effort_budget=float(effort_budget))
     client = scheduler_client(scheduler, workers)  # unreachable: refused, nothing made
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
@@ -437,6 +549,17 @@ def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
     finally:
         if client is not None:
             client.close()
+
+
+def check_effort_budget(value: Any) -> None:
+    """ConfigError ``--effort-budget`` unless None or a finite number >= 1."""
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (
+            math.isfinite(value) and value >= 1.0):
+        raise ConfigError("--effort-budget", value, "a finite factor >= 1 (a multiple of "
+                                                    "the smoothest tracking controller's "
+                                                    "chattering)")
 
 
 def _execute(p: Plan, out: Path, scheduler: str, client: Any, workers: int | None,
@@ -465,21 +588,65 @@ def collect(p: Plan, out: Path) -> list[dict[str, Any]]:
     return runs
 
 
-def rows_csv(runs: Sequence[dict[str, Any]]) -> str:
-    """One row per run and joint."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["run_id", "arm", "scenario", "controller", "seed", "joint", "joint_name",
-                "success", *COLUMNS, "message"])
+#: the columns of suite.csv and suite.parquet, in order, with their Parquet types
+ROW_COLUMNS = {"run_id": "string", "arm": "string", "scenario": "string",
+               "controller": "string", "seed": "int64", "joint": "int64",
+               "joint_name": "string", "success": "bool",
+               **dict.fromkeys(COLUMNS, "float64"), "message": "string"}
+
+
+def row_table(runs: Sequence[dict[str, Any]]) -> list[list[Any]]:
+    """One row per run and joint, in :data:`ROW_COLUMNS` order (None: no value)."""
+    rows = []
     for r in runs:
         names = r["joint_names"]
         for j, name in enumerate(names):
             vals = [(r["metrics"].get(metric) or [None] * len(names))[j]
                     for metric in COLUMNS.values()]
-            w.writerow([r["id"], r["arm"], r["scenario"], r["controller"], r["seed"], j + 1,
-                        name, r["success"], *["" if v is None else repr(float(v))
-                                               for v in vals], r["message"]])
+            rows.append([r["id"], r["arm"], r["scenario"], r["controller"], int(r["seed"]),
+                         j + 1, name, bool(r["success"]),
+                         *[None if v is None else float(v) for v in vals], r["message"]])
+    return rows
+
+
+def rows_csv(runs: Sequence[dict[str, Any]]) -> str:
+    """suite.csv: one row per run and joint (an empty field: no value)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(list(ROW_COLUMNS))
+    kinds = list(ROW_COLUMNS.values())
+    for row in row_table(runs):
+        w.writerow(["" if v is None else (repr(v) if k == "float64" else v)
+                    for v, k in zip(row, kinds, strict=True)])
     return buf.getvalue()
+
+
+def parquet_available() -> bool:
+    """True if pyarrow is installed (the ``report`` extra)."""
+    try:
+        import pyarrow  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def write_parquet(runs: Sequence[dict[str, Any]], path: Path) -> Path:
+    """suite.parquet: the rows of suite.csv, same columns, typed (:data:`ROW_COLUMNS`;
+    null where the CSV field is empty), written atomically."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = row_table(runs)
+    types = {"string": pa.string(), "int64": pa.int64(), "bool": pa.bool_(),
+             "float64": pa.float64()}
+    schema = pa.schema([(n, types[k]) for n, k in ROW_COLUMNS.items()])
+    columns = list(zip(*rows, strict=True)) if rows else [()] * len(ROW_COLUMNS)
+    table = pa.Table.from_arrays([pa.array(list(col), type=schema.field(i).type)
+                                  for i, col in enumerate(columns)], schema=schema)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+    return path
 
 
 def suite_document(p: Plan, runs: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
@@ -504,20 +671,28 @@ def suite_document(p: Plan, runs: list[dict[str, Any]], **extra: Any) -> dict[st
 
 def write_outputs(p: Plan, out: Path, *, n_run_now: int, wall_s: float, figures: bool = True,
                   scheduler: str = "") -> dict[str, Any]:
-    """suite.json, suite.csv, leaderboard.md and the figures from the point files."""
+    """suite.json, suite.csv, suite.parquet (with pyarrow), leaderboard.md,
+    leaderboard.html and the figures from the point files."""
+    from .suite_html import leaderboard_html
     from .suite_report import leaderboard_markdown
 
     runs = collect(p, out)
+    parquet = parquet_available()
     doc = suite_document(p, runs, n_runs=len(runs), n_run_now=n_run_now,
-                         wall_time_s=wall_s, scheduler=scheduler)
+                         wall_time_s=wall_s, scheduler=scheduler,
+                         effort_budget=p.effort_budget,
+                         parquet="suite.parquet" if parquet else None)
     write_json(out / "suite.json", doc, indent=None)
     atomic_write_text(out / "suite.csv", rows_csv(runs))
+    if parquet:
+        write_parquet(runs, out / "suite.parquet")
     drawn: list[tuple[str, str]] = []
     if figures:
         from .suite_figures import draw_suite_figures
 
         drawn = draw_suite_figures(p, runs, out)
     atomic_write_text(out / "leaderboard.md", leaderboard_markdown(p, runs, figures=drawn))
+    atomic_write_text(out / "leaderboard.html", leaderboard_html(p, runs, out, figures=drawn))
     doc["figures"] = [f for f, _ in drawn]
     return doc
 
@@ -530,21 +705,28 @@ def register(sub: Any) -> None:
                                    "arms under every registered fault scenario, over N seeds "
                                    "(initial error, learned state, sensor noise), on Dask; "
                                    "resumable (one file per run). Writes suite.csv, suite.json, "
-                                   "leaderboard.md, figures/ and the runs (runs/*.npz) into "
-                                   "the output folder.")
+                                   "suite.parquet (with pyarrow), leaderboard.md, "
+                                   "leaderboard.html, figures/ and the runs (runs/*.npz) "
+                                   "into the output folder.")
     p.add_argument("--quick", action="store_true",
                    help=f"{QUICK.seeds} seed per cell, {QUICK.cycles} reference cycles "
                         f"({QUICK.cycles_model_arms:g} on the Pinocchio arms) instead of "
                         f"{FULL.seeds} seeds and {FULL.cycles} cycles, at least "
                         f"{FULL.min_duration:g} s ({FULL.cycles_model_arms:g} cycles)")
     p.add_argument("--arms", metavar="A,B,...", default=None,
-                   help="comma-separated arms (default: every registered arm)")
+                   help="comma-separated registered arms and population:N[:SEED] (N arms "
+                        "of the population generator, beside the named arms or, with no "
+                        "name, beside every registered arm; default: every registered arm)")
     p.add_argument("--scenarios", metavar="A,B,...", default=None,
                    help="comma-separated scenarios (default: all)")
     p.add_argument("--controllers", metavar="A,B,...", default=None,
                    help="comma-separated controller presets (default: every registered one)")
     p.add_argument("--seeds", metavar="N", type=int, default=None,
                    help="Monte Carlo runs per cell (default: the mode's)")
+    p.add_argument("--effort-budget", metavar="K", type=float, default=None,
+                   help="the budgeted ranking's effort budget: K x the chattering of the "
+                        "smoothest tracking controller of each cell (default: "
+                        f"{Plan.effort_budget:g}); changes the leaderboard, not the runs")
     add_scheduler_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
@@ -561,7 +743,10 @@ def mode_from_args(args: argparse.Namespace) -> Mode:
 
 
 def _main(args: argparse.Namespace) -> int:
-    arms = parse_names(args.arms, list(_arm_registry()), "--arms")
+    arms = None if args.arms is None else [
+        s.strip() for s in args.arms.split(",") if s.strip()]
+    expand_arms(arms)  # refused here, before anything runs
+    check_effort_budget(args.effort_budget)
     scenarios = parse_names(args.scenarios, list(suite_scenarios()), "--scenarios")
     controllers = parse_names(args.controllers, list(presets()), "--controllers")
     mode = mode_from_args(args)
@@ -569,9 +754,9 @@ def _main(args: argparse.Namespace) -> int:
         raise ConfigError("--workers", args.workers, "an integer >= 1")
     doc = run_suite(args.out, arms=arms, scenarios=scenarios, controllers=controllers,
                     mode=mode, scheduler=args.scheduler, workers=args.workers,
-                    progress=not args.no_progress)
+                    progress=not args.no_progress, effort_budget=args.effort_budget)
     ok = sum(bool(r["success"]) for r in doc["runs"])
     print(f"nsmc suite: {doc['n_runs']} runs ({doc['n_run_now']} run now), {ok} successful, "
           f"{len(doc['not_applicable'])} cells not applicable, {doc['wall_time_s']:.1f} s; "
-          f"wrote {args.out}/leaderboard.md")
+          f"wrote {args.out}/leaderboard.md and leaderboard.html")
     return 0

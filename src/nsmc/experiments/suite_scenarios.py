@@ -45,6 +45,11 @@ MULTISINE_SHARE = 0.1
 #: scenarios: a 16-bit encoder and noise of the order of one count
 ENCODER_COUNTS = 2 ** 16
 POSITION_NOISE = 1e-4
+#: the realistic-sensor scenario: an 18-bit joint encoder (no further position noise),
+#: velocity by backward difference, and the current sensor's noise as torque noise of
+#: this share of each joint's torque limit (sd, white, held over each sample)
+REALISTIC_ENCODER_COUNTS = 2 ** 18
+CURRENT_NOISE_SHARE = 0.005
 #: the slow-sampling scenario's sample time, s
 SLOW_TS = 0.005
 #: integration step the substeps aim at, s (substeps = ceil(Ts / step)): 0.5 ms on the
@@ -231,6 +236,46 @@ class MultiSineDisturbance:
         return f"multisine(a={self.a.tolist()}, d=a(2 + 2 sin 3t + sin 5t))"
 
 
+class CurrentNoise:
+    """Torque noise of a drive's current loop: d_k ~ N(0, sd_j^2) per joint, white,
+    held over sample k = floor(t / Ts) (N m), from the stream of ``seed``.
+
+    The suite gives each Monte Carlo run its own stream (:meth:`for_seed`); the draws
+    of sample k do not depend on the order in which the times are asked for.
+    """
+
+    def __init__(self, sd: Any, Ts: float, seed: int = 0) -> None:
+        self.sd = np.asarray(sd, float)
+        self.Ts = float(Ts)
+        self.seed = int(seed)
+        self._draws = np.zeros((0, self.sd.size))
+
+    def for_seed(self, seed: int) -> CurrentNoise:
+        """The same noise level from the stream of ``seed``."""
+        return CurrentNoise(self.sd, self.Ts, seed)
+
+    def _extend(self, n: int) -> None:
+        # whole blocks from one generator: sample k is the same however far it is drawn
+        blocks = max(1, math.ceil(n / 4096))
+        rng = np.random.default_rng([self.seed, 30000])
+        self._draws = rng.standard_normal((blocks * 4096, self.sd.size))
+
+    def __call__(self, t: float) -> np.ndarray:
+        k = max(0, int(math.floor(t / self.Ts + 1e-9)))
+        if k >= self._draws.shape[0]:
+            self._extend(k + 1)
+        return self.sd * self._draws[k]
+
+    def __getstate__(self) -> dict[str, Any]:  # the draws are remade where needed
+        return {"sd": self.sd, "Ts": self.Ts, "seed": self.seed}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["sd"], state["Ts"], state["seed"])  # type: ignore[misc]
+
+    def __repr__(self) -> str:
+        return f"current_noise(sd={self.sd.tolist()}, Ts={self.Ts}, seed={self.seed})"
+
+
 def _rounded(a: np.ndarray) -> list[float]:
     return [float(f"{x:.4g}") for x in np.asarray(a, float)]
 
@@ -341,6 +386,25 @@ register_suite_scenario(
     "The same sensors; velocity by Levant's robust exact differentiator, L = the largest "
     "joint acceleration the torque limits give at the reference's start.",
     _sensors("levant"))
+
+
+@register_suite_scenario(
+    "noise_encoder_current",
+    f"Realistic sensors: {REALISTIC_ENCODER_COUNTS}-count joint encoders, velocity by "
+    f"backward difference, and current-sensor noise as white torque noise of sd "
+    f"{100 * CURRENT_NOISE_SHARE:g} % of each joint's torque limit, held per sample.")
+def _encoder_current(ctx: ArmContext) -> ScenarioSetup:
+    limits = np.asarray(ctx.plant.tau_max, float)
+    if not np.all(np.isfinite(limits)):
+        raise NotApplicable("no finite torque limits to scale the current noise")
+    sd = CURRENT_NOISE_SHARE * limits
+    return ScenarioSetup(
+        options={"encoder_counts": REALISTIC_ENCODER_COUNTS,
+                 "velocity_estimator": "backward_difference",
+                 "disturbance": CurrentNoise(sd, ctx.Ts)},
+        describe={"encoder_counts": REALISTIC_ENCODER_COUNTS,
+                  "velocity_estimator": "backward_difference",
+                  "current_noise_sd_Nm": _rounded(sd)})
 
 
 @register_suite_scenario("delay", "A one-sample computation delay: u_k applied over "
