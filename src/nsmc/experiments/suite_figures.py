@@ -18,7 +18,7 @@ from matplotlib.ticker import MaxNLocator, NullFormatter
 
 from ..figures import FIGURES, FigureContext, figure_group, register_figure
 from ..io import atomic_path
-from .suite_report import NSMC, cell_stats, rankings, run_scores
+from .suite_report import NSMC, cell_rankings, cell_stats, rankings, run_scores
 
 DPI = 110
 
@@ -138,11 +138,13 @@ def fig_heatmap(ctx: FigureContext) -> Figure | None:
 
 @register_figure("suite_pareto.png", "Median final-cycle RMS error against median "
                  "chattering (torque variation per second / limit) per controller: the "
-                 "nominal scenario and every scenario; the line joins the Pareto-optimal "
-                 "controllers.", groups=("suite",))
+                 "nominal scenario and every scenario; the line joins the cell's Pareto "
+                 "front (the leaderboard's), the dashed line is its effort budget.",
+                 groups=("suite",))
 def fig_pareto(ctx: FigureContext) -> Figure | None:
     arm, runs, plan = _arm_runs(ctx)
     stats = cell_stats(runs)
+    ranks = cell_rankings(plan, stats)
     controllers = _ran(plan, runs)
     if not controllers:
         return None
@@ -170,13 +172,21 @@ def fig_pareto(ctx: FigureContext) -> Figure | None:
                     label=c, markeredgecolor="k" if c == NSMC else col)
     if not points:
         return None
-    front = _pareto(points)
+    cr = ranks.get((arm, first))
+    # the leaderboard's front and budget, so that the figure and the ranks agree
+    names = cr.front if cr is not None else {p[2] for p in _pareto(points)}
+    front = sorted(p for p in points if p[2] in names)
     if front:
         ax_nom.plot([p[0] for p in front], [p[1] for p in front], "-", color="0.5",
                     zorder=0)
         ax_nom.text(0.98, 0.98, "line: Pareto front\n" + "\n".join(p[2] for p in front),
                     transform=ax_nom.transAxes, fontsize=7, color="0.3", ha="right",
                     va="top")
+    if cr is not None and math.isfinite(cr.budget):
+        ax_nom.axvline(cr.budget, color="C3", linestyle="--", linewidth=1, zorder=0)
+        ax_nom.text(cr.budget, 0.02, f" effort budget {cr.budget:.2g} 1/s",
+                    transform=ax_nom.get_xaxis_transform(), fontsize=7, color="C3",
+                    rotation=90, ha="right", va="bottom")
     for ax, title in ((ax_nom, f"{first} scenario"), (ax_all, "every scenario (cell medians)")):
         ax.set_xscale("log")
         ax.set_yscale("log")
