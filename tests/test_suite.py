@@ -133,31 +133,94 @@ def test_a_recorded_config_resimulated_gives_the_saved_run(small):
     np.testing.assert_allclose(again.u, saved.u, rtol=0, atol=1e-9)
 
 
-def test_the_leaderboard_order_is_the_median_rms_from_the_csv(small):
+def test_the_leaderboard_order_is_the_budgeted_median_rms_from_the_csv(small):
+    """Each cell's table, recomputed from suite.csv and the arms' limits alone: rows in
+    budgeted order (within the effort budget by median RMS, then the others), the
+    budget 10 x the chattering of the smoothest controller within 10 x the best RMS."""
     out, _ = small
-    per_run: dict[tuple[str, str, str, str], list[float]] = {}
+    suite = json.loads((out / "suite.json").read_text())
+    per_run: dict[tuple[str, str, str, str], list[tuple[float, float]]] = {}
     for row in _csv(out):
+        tau = suite["arms"][row["arm"]]["tau_max"][int(row["joint"]) - 1]
         per_run.setdefault((row["arm"], row["scenario"], row["controller"], row["seed"]),
-                           []).append(float(row["rms_error"]))
-    cells: dict[tuple[str, str], dict[str, list[float]]] = {}
+                           []).append((float(row["rms_error"]),
+                                       float(row["chattering_index"]) / tau))
+    cells: dict[tuple[str, str], dict[str, list[tuple[float, float]]]] = {}
     for (a, s, c, _), v in per_run.items():
         cells.setdefault((a, s), {}).setdefault(c, []).append(
-            math.sqrt(sum(x * x for x in v) / len(v)))
+            (math.sqrt(sum(x * x for x, _ in v) / len(v)), sum(y for _, y in v) / len(v)))
     text = (out / "leaderboard.md").read_text()
+    assert suite["effort_budget"] == 10.0
     for (a, s), by in cells.items():
-        order = sorted(by, key=lambda c: float(np.median(by[c])))
+        med = {c: (float(np.median([x for x, _ in v])), float(np.median([y for _, y in v])))
+               for c, v in by.items()}
+        best = min(r for r, _ in med.values())
+        budget = 10.0 * min(ch for r, ch in med.values() if r <= 10.0 * best)
+        within = sorted((c for c in med if med[c][1] <= budget), key=lambda c: med[c])
+        over = sorted((c for c in med if med[c][1] > budget), key=lambda c: med[c])
         section = text.split(f"### {a} / {s}\n")[1].split("###")[0]
-        ranked = [line.split("|")[2].strip().strip("*`").split("`")[0]
-                  for line in section.splitlines() if line.startswith("| 1 ")
-                  or line.startswith("| 2 ")]
-        assert ranked == order, (a, s)
-        best = float(np.median(by[order[0]]))
-        assert f"| {best:.3g} |" in section
+        assert f"Effort budget {budget:.2g} 1/s" in section
+        shown = [line.split("|")[3].strip().strip("*`").split("`")[0]
+                 for line in section.splitlines()
+                 if line.startswith("| ") and line.split("|")[1].strip().isdigit()]
+        assert shown == within + over, (a, s)
+        assert f"| {med[shown[0]][0]:.3g} |" in section
     assert "What NSMC (`nsmc_recommended`) wins and loses" in text
+    assert "Summary of ranks over the standard arms" in text
     figures = {p.name for p in (out / "figures").glob("*.png")}
     kinds = ("box", "heatmap", "pareto", "learning")
     assert figures == {f"slotine_li_suite_{k}.png" for k in kinds} | {
         f"ur5_suite_{k}.png" for k in kinds[:3]}  # ur5's quarter cycle: no learning curve
+
+
+def test_the_parquet_file_has_the_csv_rows_and_duckdb_reads_it(small):
+    pq = pytest.importorskip("pyarrow.parquet")
+    out, doc = small
+    assert doc["parquet"] == "suite.parquet"
+    table = pq.read_table(out / "suite.parquet")
+    rows = _csv(out)
+    assert table.column_names == list(rows[0])
+    assert table.num_rows == len(rows)
+    got = table.to_pylist()
+    for want, have in zip(rows, got, strict=True):
+        for k, v in want.items():
+            h = have[k]
+            if isinstance(h, float):
+                assert h == float(v), k
+            elif isinstance(h, bool):
+                assert str(h) == v, k
+            else:
+                assert ("" if h is None else str(h)) == v, k
+    duckdb = pytest.importorskip("duckdb")
+    q = duckdb.sql(f"SELECT controller, median(rms_error) AS m FROM "
+                   f"'{out / 'suite.parquet'}' WHERE arm = 'slotine_li' AND scenario = "
+                   f"'nominal' GROUP BY controller ORDER BY controller").fetchall()
+    want = {}
+    for r in rows:
+        if r["arm"] == "slotine_li" and r["scenario"] == "nominal":
+            want.setdefault(r["controller"], []).append(float(r["rms_error"]))
+    assert [(c, pytest.approx(float(np.median(v)))) for c, v in sorted(want.items())] == q
+
+
+def test_the_html_leaderboard_is_self_contained_with_a_table_per_cell(small):
+    import re
+
+    out, _ = small
+    page = (out / "leaderboard.html").read_text()
+    assert page.startswith("<!doctype html>")
+    # nothing fetched at view time: no external URL in any src or href
+    refs = re.findall(r'(?:src|href)="([^"]*)"', page)
+    assert refs and all(r.startswith(("#", "data:")) for r in refs), refs
+    assert "http://" not in page and "https://" not in page
+    md = (out / "leaderboard.md").read_text()
+    # every table of leaderboard.md is a sortable table of the page, a cell's among them
+    assert page.count('<table class="sortable"') == md.count("\n|---")
+    assert page.count("<th>budgeted rank</th>") == len(ARMS) * len(SCENARIOS)
+    for a in ARMS:
+        for s in SCENARIOS:
+            assert f'id="{a.replace("_", "-")}-{s.replace("_", "-")}"' in page
+    pngs = {p.name for p in (out / "figures").glob("*.png")}
+    assert page.count('src="data:image/png;base64,') == len(pngs)
 
 
 def test_a_killed_suite_resumes_exactly(tmp_path):

@@ -230,7 +230,9 @@ def effort_budget(entries: Sequence[Entry], factor: float) -> tuple[float, str |
 
 
 def rank_cell(entries: list[Entry], factor: float) -> CellRanking:
-    """Both ranks, the front and the budget of one cell's entries (by median RMS)."""
+    """Both ranks, the front and the budget of one cell's entries."""
+    entries = sorted(entries, key=lambda e: (_key(e[1]["median_rms"]),
+                                             _key(e[1]["chattering"])))
     stats = [s for _, s, _ in entries]
     rms_rank = dict(zip([c for c, _, _ in entries], shared_ranks(stats), strict=True))
     budget, ref = effort_budget(entries, factor)
