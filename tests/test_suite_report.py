@@ -219,3 +219,35 @@ def test_markdown_tables_become_sortable_html_tables_escaped():
     assert '<tr class="nsmc">' in out and "<code>x&lt;y</code>" in out
     assert "<strong>bold</strong>" in out and "A <strong>bold</strong>" in out
     assert "<li>item <code>i</code></li>" in out
+
+
+def test_a_suite_with_population_arms_runs_them_and_summarises_them_apart(monkeypatch,
+                                                                           tmp_path):
+    import json
+
+    import nsmc.plants as plants
+
+    monkeypatch.setattr(plants, "population", _fake_population, raising=False)
+    suite_mod._population.cache_clear()
+    try:
+        tiny = suite_mod.Mode("test", seeds=1, cycles=1, min_duration=0.0,
+                              cycles_model_arms=0.25)
+        doc = suite_mod.run_suite(tmp_path / "s", arms=["slotine_li", "population:1:5"],
+                                  scenarios=["nominal"], controllers=["pd"], mode=tiny,
+                                  scheduler="synchronous", progress=False, figures=False)
+    finally:
+        suite_mod._population.cache_clear()
+    runs = {r["arm"]: r for r in doc["runs"]}
+    assert set(runs) == {"slotine_li", "gen5_0"}
+    assert runs["gen5_0"]["config"]["arm_source"] == "population:1:5"
+    assert "arm_source" not in runs["slotine_li"]["config"]
+    # the same plant under another name and source is another run, with the same result
+    assert runs["gen5_0"]["id"] != runs["slotine_li"]["id"]
+    rms = {r["arm"]: r["rms_error"] for r in doc["rows"] if r["joint"] == 1}
+    assert rms["gen5_0"] == rms["slotine_li"] > 0
+    suite = json.loads((tmp_path / "s" / "suite.json").read_text())
+    assert suite["arms"]["gen5_0"]["group"] == "population"
+    board = (tmp_path / "s" / "leaderboard.md").read_text()
+    assert "## Summary of ranks over the standard arms" in board
+    assert "## Summary of ranks over the generated arms" in board
+    assert "same 1 arm x scenario cells of gen5_0" in board
