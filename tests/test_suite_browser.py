@@ -14,7 +14,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
 from headless_chromium import Page, chromium_binary
 
 BINARY = chromium_binary()

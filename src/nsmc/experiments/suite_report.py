@@ -89,7 +89,7 @@ def _median(x: Sequence[float]) -> float:
     return float(np.median(a)) if a.size else math.nan
 
 
-def bootstrap_median_interval(x: Sequence[float], resamples: int = BOOTSTRAP_RESAMPLES,
+def bootstrap_median_interval(x: Sequence[float] | np.ndarray, resamples: int = BOOTSTRAP_RESAMPLES,
                               confidence: float = CONFIDENCE, seed: int = BOOTSTRAP_SEED
                               ) -> tuple[float, float]:
     """Percentile bootstrap interval of the median of ``x`` (inf allowed: a diverged
