@@ -295,6 +295,10 @@ def test_disturbances_and_initial_errors():
     (["--seeds", "0"], "--seeds"),
     (["--workers", "0"], "--workers"),
     (["--scheduler", "nowhere"], "--scheduler"),
+    (["--effort-budget", "0.5"], "--effort-budget"),
+    (["--effort-budget", "nan"], "--effort-budget"),
+    (["--arms", "paper,population:0"], "--arms"),
+    (["--arms", "population:two"], "--arms"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, field):
     out = tmp_path / "o"
