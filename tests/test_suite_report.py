@@ -147,9 +147,9 @@ def test_each_run_gets_its_own_torque_noise_stream():
 
 # --- population arms -----------------------------------------------------------------
 def test_population_without_a_generator_is_a_clear_config_error(monkeypatch):
-    import nsmc.plants as plants
+    import sys
 
-    monkeypatch.delattr(plants, "population", raising=False)
+    monkeypatch.setitem(sys.modules, "nsmc.plants.population", None)  # not importable
     suite_mod._population.cache_clear()
     with pytest.raises(ConfigError) as exc:
         suite_mod.expand_arms(["population:3"])
@@ -175,9 +175,9 @@ def _fake_population(n, seed):
 
 
 def test_population_arms_come_beside_the_registered_ones(monkeypatch):
-    import nsmc.plants as plants
+    import nsmc.plants.population as population_module
 
-    monkeypatch.setattr(plants, "population", _fake_population, raising=False)
+    monkeypatch.setattr(population_module, "population", _fake_population)
     suite_mod._population.cache_clear()
     try:
         alone = suite_mod.expand_arms(["population:2:7"])
@@ -225,9 +225,9 @@ def test_a_suite_with_population_arms_runs_them_and_summarises_them_apart(monkey
                                                                            tmp_path):
     import json
 
-    import nsmc.plants as plants
+    import nsmc.plants.population as population_module
 
-    monkeypatch.setattr(plants, "population", _fake_population, raising=False)
+    monkeypatch.setattr(population_module, "population", _fake_population)
     suite_mod._population.cache_clear()
     try:
         tiny = suite_mod.Mode("test", seeds=1, cycles=1, min_duration=0.0,

@@ -161,18 +161,16 @@ def _arm_registry() -> dict[str, Any]:
 
 
 def _population_generator() -> Any:
-    """:func:`nsmc.plants.population` (imported when asked for), or a ConfigError that
-    says it is not in this installation."""
+    """:func:`nsmc.plants.population.population` (imported when asked for: it needs
+    Pinocchio), or a ConfigError that says it is not in this installation."""
+    import importlib
+
     try:
-        from .. import plants
-        gen = getattr(plants, "population", None)
-    except ImportError:
-        gen = None
-    if not callable(gen):
-        raise ConfigError("--arms", "population", "the population generator is unavailable "
-                          "in this installation (nsmc.plants.population); use registered "
-                          "arm names")
-    return gen
+        return importlib.import_module("nsmc.plants.population").population
+    except ImportError as exc:
+        raise ConfigError("--arms", "population", f"the population generator is "
+                          f"unavailable in this installation ({exc}; it needs "
+                          "nsmc[pinocchio]); use registered arm names") from None
 
 
 @functools.lru_cache(maxsize=16)
