@@ -76,6 +76,8 @@ def test_twin_shares_the_identified_gains(ur10):
     ("fel", lambda p, m: np.asarray(p["K_D"])),
     ("rbf_smc", lambda p, m: np.diag(np.asarray(p["G"])[:, m:]) * (
         np.asarray(p["K_D"]) + np.asarray(p["K"]) / p["boundary_layer"])),
+    ("smc", lambda p, m: np.diag(np.asarray(p["G"])[:, m:])
+        * np.diag(np.asarray(p["K"], float).reshape(m, m)) * 0.5),  # sigmoid: h'(0) = 1/2
 ])
 def test_baseline_slopes_held(ur10, kind, slope):
     plant, ref, Ts, ident = ur10

@@ -67,7 +67,8 @@ def test_check_refuses_an_identification_of_another_arm(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, field", [
-    (["any-arm", "--population", "2", "--set", "mu=0.1"], "--set"),
+    (["any-arm", "--population", "2", "--nn1-scale", "0.5"], "--nn1-scale"),
+    (["any-arm", "--population", "2", "--set", "nope=1"], "--set"),
     (["any-arm", "--population", "0"], "--population"),
     (["any-arm", "--seed", "3"], "--seed"),
     (["any-arm", "--identify", "guess"], None),

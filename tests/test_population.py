@@ -62,3 +62,26 @@ def test_bad_arguments():
     with pytest.raises(ConfigError) as e:
         population(2, -1)
     assert e.value.field == "population.seed"
+
+
+def test_a_population_run_resumes_and_keeps_a_variant_apart(tmp_path, monkeypatch):
+    """One arm, 4 cycles: its row is written, read back on a second call without being
+    run again, and a --set variant gets files of its own."""
+    from nsmc.experiments import any_arm_population as pop
+
+    rule = pop.run_population(1, 1, tmp_path, identify="model", cycles=4, seeds=0,
+                              quiet=True)
+    variant = pop.run_population(1, 1, tmp_path, identify="model", cycles=4, seeds=0,
+                                 quiet=True, settings={"nn1_rate_gain": 1.0})
+    files = sorted(p.name for p in (tmp_path / "arms").iterdir())
+    assert len(files) == 2 and files[0].startswith("pop1_00-model-c4-s0")
+    assert rule[0]["success"] and variant[0]["success"]
+    assert rule[0]["final_rms"] != variant[0]["final_rms"]  # the variant ran as such
+
+    def not_again(*a, **k):
+        raise AssertionError("a finished arm ran again")
+
+    monkeypatch.setattr(pop, "evaluate_population_arm", not_again)
+    again = pop.run_population(1, 1, tmp_path, identify="model", cycles=4, seeds=0,
+                               quiet=True)
+    assert again[0]["final_rms"] == rule[0]["final_rms"]

@@ -1059,8 +1059,27 @@ def recommended_sizing(plant: Any, reference: Any = None,
         ident = as_identification(identification, m)
         assert ident is not None
         Ts = float((given or {}).get("Ts", ident.Ts))
+        kw.update(IDENTIFIED_READINGS)
         kw = identified_gains(kw, ident, Ts)
     return kw
+
+
+#: With an identification the recommended form also changes two readings (chosen on the
+#: population seeds 1 and 2, 40 arms, 8 cycles: all four any-arm targets on 6 of 40
+#: arms with the readings above, 16 with these; docs/identification.md, "Choosing the
+#: rule"). The sliding-rate step bounds NN1's move per sample by lam Ts U_c with lam =
+#: nn1_rate_gain x the sliding loop's rate: the plain step's move grows with NN1's
+#: weights, and on arms whose joints' b spans decades NN1's output then flips between
+#: +-U_max from one sample to the next on the heavy joints (their K is not what flips).
+#: gain 2 / cap 0.2 is the middle of a plateau (gain 2-3, cap 0.1-0.3: 14-17 of 40;
+#: gain 0.7: 10; gain 5: 13). NN2 off: the same form with NN2 adapting met 8 of 40;
+#: K and G stay at their identified sizes, which is what NN2 would otherwise move.
+IDENTIFIED_READINGS: dict[str, Any] = {
+    "nn1_step": "sliding_rate",
+    "nn1_rate_gain": 2.0,
+    "nn1_rate_cap": 0.2,
+    "adapt_nn2": False,
+}
 
 
 #: with an identification, NN1's output scale U_max = NN1_UEQ_MARGIN x the identified

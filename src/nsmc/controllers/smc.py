@@ -98,6 +98,23 @@ class SMC(Controller):
     def capabilities(self) -> Capabilities:
         return Capabilities(needs_model=True, sliding_variable=True, equivalent_control=True)
 
+    def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
+        """K's row j scaled so that the corrective term's slope at S = 0 per unit of
+        velocity error, G_v,jj K_jj h'(0) (h'(0) = 1/2 for the sigmoid, 1/phi for
+        sat), gives a sampled loop gain <= LOOP_GAIN of an identification
+        (:func:`nsmc.controllers.sizing.slope_factor`); the sign switching has no slope
+        to hold (unchanged)."""
+        from .sizing import slope_factor
+
+        if self.switching not in ("sigmoid", "sat"):
+            return {}
+        m = int(self.n_joints)
+        G = np.asarray(self.G, float).reshape(m, 2 * m)
+        K = np.array(self.K, dtype=float).reshape(m, m)
+        h0 = 0.5 if self.switching == "sigmoid" else 1.0 / float(self.phi)
+        f = slope_factor(np.diag(G[:, m:]) * np.diag(K) * h0, identification, Ts)
+        return {"K": K * f[:, None]}
+
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         m = joint_count("smc", self.n_joints)
         check_nominal("smc", self.nominal, m)

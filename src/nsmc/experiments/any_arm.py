@@ -100,6 +100,12 @@ def _options(preset: ArmPreset) -> SimOptions:
         Ts=preset.Ts, substeps=preset.substeps)
 
 
+def _ratio(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a / b, inf where only b is 0 (a twin that holds its torque still), 1 where both."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(b > 0, a / b, np.where(a > 0, np.inf, 1.0))
+
+
 def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 0.1,
                  seeds: int = 10, max_error: float = 0.2, nn1_scale: float | None = None,
                  options: SimOptions | None = None, identification: Any = None,
@@ -150,8 +156,7 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
         # from the second cycle on: bursts the after-the-3rd targets do not see, and
         # chattering per unit of torque limit, beside the ratio to a twin that may not move
         out.update(worst_from_2nd=rms[1:].max(axis=0) / rms[-1],
-                   chattering_vs_twin_from_2nd=(ch[1:] / np.maximum(ch_t[1:], 1e-300)).max(
-                       axis=0),
+                   chattering_vs_twin_from_2nd=_ratio(ch[1:], ch_t[1:]).max(axis=0),
                    chattering_per_limit=(ch[1:] / np.asarray(tau, float)).max(axis=0),
                    twin_chattering_per_limit=(ch_t[1:] / np.asarray(tau, float)).max(axis=0),
                    saturation_from_2nd=sat[1:].max(axis=0))
@@ -159,7 +164,7 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
             final_rms=rms[-1], twin_final_rms=rms_t[-1], final_vs_twin=rms[-1] / rms_t[-1],
             worst_vs_final=rms[SKIP:].max(axis=0) / rms[-1],
             saturation=sat[SKIP:].max(axis=0),
-            chattering_vs_twin=(ch[SKIP:] / ch_t[SKIP:]).max(axis=0),
+            chattering_vs_twin=_ratio(ch[SKIP:], ch_t[SKIP:]).max(axis=0),
             first_cycle_rms=rms[0], cycle_rms=rms, twin_cycle_rms=rms_t,
             cycles_to_settle=mt.cycles_to_settle(a, preset.period))
     # divergence: seeded initial errors of up to max_error on every joint, random signs
@@ -406,14 +411,14 @@ def preset_from_config(path: str | Path) -> ArmPreset:
 
 
 def _population_main(args: argparse.Namespace) -> int:
-    from .any_arm_population import population_table, run_population
+    from .any_arm_population import population_table, run_population, variant_tag
 
     for flag, value in (("--arms", args.arms), ("--config", args.config),
-                        ("--set", args.set), ("--nn1-scale", args.nn1_scale),
-                        ("--perturb", args.perturb)):
+                        ("--nn1-scale", args.nn1_scale), ("--perturb", args.perturb)):
         if value is not None:
             raise ConfigError(flag, value, "left out with --population (the generated arms "
-                              "run the rule as it is)")
+                              "run the rule, or a --set variant of it)")
+    settings = parse_settings(args.set or [])
 
     if args.population < 1:
         raise ConfigError("--population", args.population, "an integer >= 1")
@@ -424,18 +429,20 @@ def _population_main(args: argparse.Namespace) -> int:
     out = Path(args.out)
     rows = run_population(args.population, args.seed, out, identify=args.identify,
                           cycles=args.cycles, seeds=args.seeds, baselines=args.baselines,
-                          jobs=args.jobs, quiet=args.quiet)
+                          jobs=args.jobs, quiet=args.quiet, settings=settings)
     command = (f"nsmc any-arm --population {args.population} --seed {args.seed} "
                f"--identify {args.identify} --cycles {args.cycles} --seeds {args.seeds}"
-               + (" --baselines" if args.baselines else ""))
+               + (" --baselines" if args.baselines else "")
+               + "".join(f" --set '{x}'" for x in args.set or []))
     text = population_table(rows, command)
-    atomic_write_text(out / f"population_{args.identify}.json",
-                      json.dumps({"rows": rows}, indent=1))
-    atomic_write_text(out / f"population_{args.identify}.md", text)
+    stem = f"population_{args.identify}{variant_tag(settings)}"
+    atomic_write_text(out / f"{stem}.json",
+                      json.dumps({"rows": rows, "settings": settings}, indent=1, default=str))
+    atomic_write_text(out / f"{stem}.md", text)
     if args.doc:
         write_doc(Path(args.doc), text, args.marker)
     print(text)
-    print(f"nsmc any-arm: wrote {out / f'population_{args.identify}.md'}", file=sys.stderr)
+    print(f"nsmc any-arm: wrote {out / f'{stem}.md'}", file=sys.stderr)
     return 0
 
 

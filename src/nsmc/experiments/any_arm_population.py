@@ -14,6 +14,7 @@ bursts from the 2nd cycle on, and the worst arms with what characterises them.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import sys
@@ -64,8 +65,10 @@ def _baseline_saturation(preset: Any, ident: Any, cycles: int) -> dict[str, Any]
 
 
 def evaluate_population_arm(seed: int, index: int, identify: str, cycles: int, seeds: int,
-                            baselines: bool) -> dict[str, Any]:
-    """One generated arm's row (JSON-ready)."""
+                            baselines: bool, settings: dict[str, Any] | None = None
+                            ) -> dict[str, Any]:
+    """One generated arm's row (JSON-ready); ``settings``: NSMC hyperparameters of a
+    variant (``--set``) for the controller and its twin."""
     from ..plants.population import describe, population_arm
 
     preset = population_arm(seed, index)
@@ -79,22 +82,34 @@ def evaluate_population_arm(seed: int, index: int, identify: str, cycles: int, s
         return row
     if ident is not None:
         row["identified_b_max"] = ident.b_max.tolist()
-    row.update(evaluate_arm(preset, cycles=cycles, seeds=seeds, identification=ident))
+    row.update(evaluate_arm(preset, cycles=cycles, seeds=seeds, identification=ident,
+                            **(settings or {})))
     if baselines:
         row["baselines"] = _baseline_saturation(preset, ident, cycles)
     row["seconds"] = time.perf_counter() - t0
     return row
 
 
+def variant_tag(settings: dict[str, Any] | None) -> str:
+    """'' for the rule, else '-v' and a digest of the settings (the files of a variant
+    never mix with the rule's)."""
+    if not settings:
+        return ""
+    text = json.dumps(settings, sort_keys=True, default=str)
+    return "-v" + hashlib.sha1(text.encode()).hexdigest()[:8]
+
+
 def run_population(n: int, seed: int, out: Path, *, identify: str = "model",
                    cycles: int = 10, seeds: int = 10, baselines: bool = False,
-                   jobs: int = 1, quiet: bool = False) -> list[dict[str, Any]]:
-    """Every arm's row, from OUT/arms/<arm>-<identify>.json where it exists (resume)."""
+                   jobs: int = 1, quiet: bool = False,
+                   settings: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Every arm's row, from OUT/arms/<arm>-<tag>.json where it exists (resume)."""
     from ..plants.population import population
 
     arms_dir = out / "arms"
     arms_dir.mkdir(parents=True, exist_ok=True)
-    tag = f"{identify}-c{cycles}-s{seeds}" + ("-b" if baselines else "")
+    tag = (f"{identify}-c{cycles}-s{seeds}" + ("-b" if baselines else "")
+           + variant_tag(settings))
     population(1, seed)  # a bad n or seed is refused before anything runs
     rows: dict[int, dict[str, Any]] = {}
     todo = []
@@ -114,7 +129,7 @@ def run_population(n: int, seed: int, out: Path, *, identify: str = "model",
                   f"{'meets all' if row.get('meets') and all(row['meets'].values()) else 'misses'}"
                   f" in {row.get('seconds', 0):.1f} s", file=sys.stderr)
 
-    args = (identify, cycles, seeds, baselines)
+    args = (identify, cycles, seeds, baselines, settings)
     if jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             futs = {pool.submit(evaluate_population_arm, seed, i, *args): i for i in todo}
