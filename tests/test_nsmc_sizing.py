@@ -221,8 +221,14 @@ def test_any_arm_command_measures_and_writes_the_table(tmp_path):
     # the ratios are the stored per-cycle values' ratios
     np.testing.assert_allclose(row["final_vs_twin"],
                                np.array(row["cycle_rms"][-1]) / row["twin_cycle_rms"][-1])
+    # from the 2nd cycle on: one chattering ratio per cycle, the worst joint's
+    assert len(row["chattering_vs_twin_cycles"]) == 3
+    assert max(row["chattering_vs_twin_cycles"]) == pytest.approx(
+        max(row["chattering_vs_twin_from_2nd"]))
+    assert np.max(row["worst_from_2nd"]) >= np.max(row["worst_vs_final"])
     text = doc.read_text()
     assert "old" not in text and "`pelican`" in text and text.endswith("rest\n")
+    assert "From the 2nd cycle on" in text
 
 
 @pytest.mark.parametrize("argv, field", [

@@ -157,6 +157,7 @@ def evaluate_arm(preset: ArmPreset, *, cycles: int = 10, initial_error: float = 
         # chattering per unit of torque limit, beside the ratio to a twin that may not move
         out.update(worst_from_2nd=rms[1:].max(axis=0) / rms[-1],
                    chattering_vs_twin_from_2nd=_ratio(ch[1:], ch_t[1:]).max(axis=0),
+                   chattering_vs_twin_cycles=_ratio(ch[1:], ch_t[1:]).max(axis=1),
                    chattering_per_limit=(ch[1:] / np.asarray(tau, float)).max(axis=0),
                    twin_chattering_per_limit=(ch_t[1:] / np.asarray(tau, float)).max(axis=0),
                    saturation_from_2nd=sat[1:].max(axis=0))
@@ -321,6 +322,20 @@ def table(rows: list[dict[str, Any]], command: str) -> str:
         lines.append(f"| `{d['arm']}` | " + " | ".join(
             " / ".join(f"{x:.2g}" for x in d[k])
             for k in ("ueq_vs_nn1_scale", "sliding_rate", "reference_rate")) + " |")
+    seen = [d for d in rows if d["success"] and "chattering_vs_twin_cycles" in d]
+    if seen:
+        lines += ["", "From the 2nd cycle on (bursts the targets after the 3rd do not see; "
+                  "worst joint):", "",
+                  "| arm | worst cycle from the 2nd / final | chattering / twin, cycles 2, "
+                  "3, ... | chattering / tau_max, worst cycle (1/s) | the twin's (1/s) | "
+                  "saturated, worst cycle from the 2nd |", "|---" * 6 + "|"]
+        for d in seen:
+            lines.append(f"| `{d['arm']}` | " + " | ".join([
+                num(float(np.max(d["worst_from_2nd"]))),
+                " / ".join(num(float(x)) for x in d["chattering_vs_twin_cycles"]),
+                num(float(np.max(d["chattering_per_limit"]))),
+                num(float(np.max(d["twin_chattering_per_limit"]))),
+                f"{100 * float(np.max(d['saturation_from_2nd'])):.2g} %"]) + " |")
     if any(d.get("perturbed") for d in rows):
         lines += ["", "The same targets with one hyperparameter of the variant multiplied "
                   "(controller and twin; no divergence runs): targets met of 4, the missed "

@@ -184,8 +184,10 @@ def population_table(rows: list[dict[str, Any]], command: str, worst: int = 5) -
                 ("chattering / tau_max (1/s), worst cycle", cl, "{:.3g}"),
                 ("twin's chattering / tau_max (1/s)", clt, "{:.3g}"),
                 ("saturated samples, worst cycle", 100 * s2, "{:.2g} %")):
-            lines.append(f"| {label} | " + " | ".join(
-                fmt.format(x) for x in np.percentile(v, [50, 90, 100])) + " |")
+            # order statistics (no interpolation: an inf, a twin that held its torque
+            # still, would make nan of a percentile between it and a finite value)
+            q = np.percentile(v, [50, 90, 100], method="higher")
+            lines.append(f"| {label} | " + " | ".join(fmt.format(x) for x in q) + " |")
     with_b = [r for r in rows if r.get("baselines")]
     if with_b:
         names = sorted({k for r in with_b for k in r["baselines"]})
