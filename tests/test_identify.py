@@ -138,3 +138,63 @@ def test_bad_settings_are_refused():
     with pytest.raises(ConfigError) as e:
         ExperimentSettings(swing=1.0, envelope=0.5)
     assert e.value.field == "identify.swing"
+
+
+class _DroppingRobot:
+    """A RobotInterface in this process: the paper arm, integrated over each period with
+    the torque in effect; every command is lost with probability ``p_miss`` (the robot
+    holds the torque before it) and the next state says so unless ``flag`` is off."""
+
+    def __init__(self, plant, q0, Ts, p_miss, flag=True, seed=3):
+        from types import SimpleNamespace
+        self.plant, self.Ts, self.flag = plant, Ts, flag
+        self.q, self.dq = np.array(q0, float), np.zeros(plant.n_joints)
+        self.held = np.zeros(plant.n_joints)
+        self.rng = np.random.default_rng(seed)
+        self.p_miss, self.k, self.missed = p_miss, 0, False
+        self._state = SimpleNamespace
+        self.dropped = 0
+
+    def connect(self, timeout):
+        pass
+
+    def read_state(self, timeout):
+        from nsmc.deploy.packets import STATE_MISSED
+        flags = STATE_MISSED if (self.missed and self.flag) else 0
+        return self._state(sequence=self.k, flags=flags, t=self.k * self.Ts,
+                           q=self.q.copy(), dq=self.dq.copy())
+
+    def write_command(self, sequence, tau, flags=0):
+        self.missed = bool(self.rng.random() < self.p_miss)
+        if self.missed:
+            self.dropped += 1
+        else:
+            self.held = np.array(tau, float)
+        for _ in range(4):
+            self.q, self.dq = self.plant.advance(self.q, self.dq, self.held, self.Ts / 4)
+        self.k += 1
+
+    def close(self):
+        pass
+
+
+def test_commands_the_robot_did_not_apply_are_taken_out_of_the_fit(paper):
+    """With 30 % of commands lost, the experiment reads the robot's STATE_MISSED flag and
+    regresses on the torque that acted: b as close to the model as with none lost
+    (within 6 %, tests/test_experiment_meets_the_model's tolerance on this arm). Without
+    the flag the same losses bias b: the check would see the difference."""
+    from nsmc.identify import identify_robot
+    from nsmc.identify.experiment import Program
+
+    plant, ref, Ts = paper
+    settings = ExperimentSettings(poses=2)
+    model = from_model(plant, ref, Ts, poses=2)
+    q0 = Program(ref, plant.tau_max, Ts, settings).poses[0]
+    errs = {}
+    for flag in (True, False):
+        robot = _DroppingRobot(plant, q0, Ts, 0.3, flag=flag)
+        ident = identify_robot(robot, ref, Ts=Ts, tau_max=plant.tau_max, settings=settings)
+        assert robot.dropped > 0.2 * robot.k
+        errs[flag] = float(np.max(np.abs(ident.b / model.b - 1.0)))
+    assert errs[True] <= 0.06, errs
+    assert errs[False] > 2 * errs[True], errs

@@ -39,10 +39,13 @@ def test_identify_through_the_udp_bridge(tmp_path):
     """robot-sim in its own process (the robot's clock must not share this process's
     interpreter lock with the experiment), braking only after 50 missed periods in a
     row (a loaded CI machine misses some; each is counted in its stats). b within 25 %:
-    a command is applied on arrival, up to a period late, and a missed one holds the
-    previous torque, which the experiment's log does not see; on the 2-core machine
-    with both cores loaded b came out 5-22 % low (in the simulator, without the
-    real-time loop, within 6 % on this arm: tests/test_identify.py)."""
+    a command is applied on arrival, up to a period late; a missed one holds the
+    previous torque, which the robot's next state flags (STATE_MISSED) and the
+    experiment's log then takes. On the 2-core machine with three busy processes
+    beside it, 9-11 % of periods missed and b came within 4.3-5.3 % of the model
+    (before the flag was read, 5-22 % low, and once 50 % low on one joint; in the
+    simulator, without the real-time loop, within 6 % on this arm:
+    tests/test_identify.py)."""
     cfg = tmp_path / "robot.toml"
     cfg.write_text(CONFIG)
     sc = load_config(cfg)

@@ -402,13 +402,10 @@ def test_bad_configurations_raise_config_error():
         PinocchioPlant("arm.urdf")
     with pytest.raises(ConfigError, match="urdf"):
         PinocchioPlant.from_urdf("/nonexistent/arm.urdf")
-    # a continuous joint (nq = 2, nv = 1) and a free-flyer base are refused
-    cont = pin.Model()
-    cont.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
-    with pytest.raises(ConfigError, match="nq == nv"):
-        PinocchioPlant(cont)
+    # a free-flyer base is refused by name (a continuous joint is accepted:
+    # tests/test_continuous_joint.py)
     ff = pin.buildModelFromUrdf(str(robots.ur5_urdf()), pin.JointModelFreeFlyer())
-    with pytest.raises(ConfigError, match="nq == nv"):
+    with pytest.raises(ConfigError, match="free-flyer"):
         PinocchioPlant(ff)
     ball = mujoco.MjModel.from_xml_string(
         '<mujoco><worldbody><body><joint type="ball"/><geom size="0.1"/></body>'

@@ -23,7 +23,7 @@ COMMANDS = [
     "nsmc.experiments.open_points",
     "nsmc.experiments.sweep",
     "nsmc.experiments.table",
-    "nsmc.experiments.any_arm",
+    "nsmc.experiments.any_arm_command",
     "nsmc.experiments.any_arm_study",
     "nsmc.experiments.claims_study",
     "nsmc.experiments.suite",

@@ -39,6 +39,9 @@ COMMAND_MAGIC = b"NSCM"
 STATE_BRAKING = 1
 #: state flags: the robot's last packet of the run (it stops after it)
 STATE_END = 2
+#: state flags: no command answered the previous state in time; the robot held the
+#: torque before it over that period
+STATE_MISSED = 4
 #: command flags: the controller makes contact (torque ignored; starts the robot's clock)
 COMMAND_HELLO = 1
 #: command flags: the controller stops (torque is zero; the robot brakes now)

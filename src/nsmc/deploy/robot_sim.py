@@ -14,9 +14,9 @@ as the simulator does. Commands:
 * with ``sim.delay = true`` it is applied from tick k+1 over the whole period (a
   robot that latches commands at its tick, as Franka's FCI and UR's RTDE do);
 * a command that arrives after tick k+1 is *late*: counted, not applied (it answers
-  an old state); a period with no command by its end is *missed*; the round trip
-  (state sent -> its command received, kernel arrival time) is logged for every
-  command, late ones included;
+  an old state); a period with no command by its end is *missed* (the next state
+  packet carries ``STATE_MISSED``); the round trip (state sent -> its command
+  received, kernel arrival time) is logged for every command, late ones included;
 * if this process itself wakes more than half a period after a tick (descheduled on
   a busy machine), the schedule restarts from that moment (counted as
   ``robot_overruns``) instead of sending a burst of states whose deadlines have
@@ -61,6 +61,7 @@ from .packets import (
     COMMAND_STOP,
     STATE_BRAKING,
     STATE_END,
+    STATE_MISSED,
     CommandBuffer,
     PacketError,
     StateBuffer,
@@ -231,6 +232,7 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
     fresh = np.zeros(m)
     late = missed = in_row = overruns = 0
     answering = False  # a command has come in time
+    missed_last = False  # period k - 1 had no command in time (STATE_MISSED)
     braking = False
     k_brake: int | None = None
     brake_reason = ""
@@ -274,7 +276,8 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                     log["dq"][k] = x[m:]
                     log["q_meas"][k] = state.q
                     log["dq_meas"][k] = state.dq
-                flags = (STATE_BRAKING if braking else 0) | (STATE_END if end else 0)
+                flags = ((STATE_BRAKING if braking else 0) | (STATE_END if end else 0)
+                         | (STATE_MISSED if missed_last else 0))
                 packet = state.pack(k, t_k, flags)
                 late_ns = time.perf_counter_ns() - (start + k * period_ns)
                 tick_late_ns[min(k, rows - 1)] = late_ns
@@ -347,6 +350,7 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
                         plant.hold(x, fresh, t_k + delta, Ts - delta, False)
                         held[:] = fresh
                         integrated = True
+                missed_last = not got
                 if got:
                     in_row = 0
                     answering = True

@@ -46,7 +46,6 @@ from typing import Any
 import numpy as np
 
 from .. import metrics as mt
-from ..cli_format import HelpFormatter
 from ..controllers import NSMC
 from ..errors import ConfigError
 from ..io import atomic_write_text
@@ -425,51 +424,9 @@ def preset_from_config(path: str | Path) -> ArmPreset:
     return config_arm(path)[0]
 
 
-def _population_main(args: argparse.Namespace) -> int:
-    from .any_arm_population import population_table, run_population, variant_tag
-
-    for flag, value in (("--arms", args.arms), ("--config", args.config),
-                        ("--nn1-scale", args.nn1_scale), ("--perturb", args.perturb)):
-        if value is not None:
-            raise ConfigError(flag, value, "left out with --population (the generated arms "
-                              "run the rule, or a --set variant of it)")
-    settings = parse_settings(args.set or [])
-
-    if args.population < 1:
-        raise ConfigError("--population", args.population, "an integer >= 1")
-    if args.seed < 0:
-        raise ConfigError("--seed", args.seed, "an integer >= 0")
-    if args.jobs < 1:
-        raise ConfigError("--jobs", args.jobs, "an integer >= 1")
-    out = Path(args.out)
-    rows = run_population(args.population, args.seed, out, identify=args.identify,
-                          cycles=args.cycles, seeds=args.seeds, baselines=args.baselines,
-                          jobs=args.jobs, quiet=args.quiet, settings=settings)
-    command = (f"nsmc any-arm --population {args.population} --seed {args.seed} "
-               f"--identify {args.identify} --cycles {args.cycles} --seeds {args.seeds}"
-               + (" --baselines" if args.baselines else "")
-               + "".join(f" --set '{x}'" for x in args.set or []))
-    text = population_table(rows, command)
-    stem = f"population_{args.identify}{variant_tag(settings)}"
-    atomic_write_text(out / f"{stem}.json",
-                      json.dumps({"rows": rows, "settings": settings}, indent=1, default=str))
-    atomic_write_text(out / f"{stem}.md", text)
-    if args.doc:
-        write_doc(Path(args.doc), text, args.marker)
-    print(text)
-    print(f"nsmc any-arm: wrote {out / f'{stem}.md'}", file=sys.stderr)
-    return 0
-
-
-def _main(args: argparse.Namespace) -> int:
-    if args.cycles < SKIP + 1:
-        raise ConfigError("--cycles", args.cycles, f"an integer >= {SKIP + 1}")
-    if args.seeds < 0:
-        raise ConfigError("--seeds", args.seeds, "an integer >= 0")
-    if args.identify not in IDENTIFY:
-        raise ConfigError("--identify", args.identify, f"one of {IDENTIFY}")
-    if args.population is not None:
-        return _population_main(args)
+def standard_main(args: argparse.Namespace) -> int:
+    """nsmc any-arm over standard and config arms (the flags checked by
+    nsmc.experiments.any_arm_command)."""
     for flag, value, default in (("--seed", args.seed, 0), ("--jobs", args.jobs, 1),
                                  ("--baselines", args.baselines, False)):
         if value != default:
@@ -536,46 +493,3 @@ def add_arm_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--arms", default=None, help="comma-separated arm names (default: all)")
     p.add_argument("--cycles", type=int, default=10, help="reference cycles per run "
                    "(default %(default)s)")
-
-
-def register(sub: Any) -> None:
-    p = sub.add_parser("any-arm", help="the recommended NSMC on every standard arm against "
-                       "its model-free twin", description=__doc__,
-                       formatter_class=HelpFormatter)
-    add_arm_arguments(p)
-    p.add_argument("--seeds", type=int, default=10, help="runs for the divergence check "
-                   "(default %(default)s)")
-    p.add_argument("--out", default="results/any_arm", help="output folder "
-                   "(default %(default)s)")
-    p.add_argument("--config", metavar="FILE", action="append", default=None,
-                   help="also (without --arms: only) the arm of this config: its plant, "
-                        "periodic reference and [sim] section, sensors included "
-                        "(repeatable)")
-    p.add_argument("--doc", default=None, help="also rewrite the table in this markdown file")
-    p.add_argument("--marker", metavar="NAME", default="any-arm",
-                   help="--doc's markers <!-- NAME:begin --> .. <!-- NAME:end --> "
-                        "(default %(default)s)")
-    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=None,
-                   help="an NSMC hyperparameter for the controller and its twin, e.g. "
-                        "nn1_step=\"normalised\" (repeatable; a study beside the rule)")
-    p.add_argument("--nn1-scale", metavar="F", type=float, default=None,
-                   help="NN1's U_max as this fraction of tau_max (the rule: 0.5)")
-    p.add_argument("--perturb", metavar="KEY=F1,F2", action="append", default=None,
-                   help="also measure the targets with numeric hyperparameter KEY x each "
-                        "factor, e.g. mu=0.9,1.1: does a result hold near the rule? "
-                        "(repeatable)")
-    p.add_argument("--identify", choices=IDENTIFY, default="none",
-                   help="size from an identification: the plant's model (exact) or the "
-                        "identification experiment on the simulated arm (default "
-                        "%(default)s: the rules without one)")
-    p.add_argument("--population", metavar="N", type=int, default=None,
-                   help="instead of the standard arms, N generated arms "
-                        "(nsmc.plants.population)")
-    p.add_argument("--seed", type=int, default=0, help="the population's seed "
-                   "(default %(default)s)")
-    p.add_argument("--baselines", action="store_true",
-                   help="with --population: also run every baseline for its saturation")
-    p.add_argument("--jobs", type=int, default=1, help="with --population: arms run in "
-                   "this many processes (default %(default)s)")
-    p.add_argument("--quiet", action="store_true", help="no per-arm progress lines")
-    p.set_defaults(func=_main)

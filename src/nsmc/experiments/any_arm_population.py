@@ -14,6 +14,7 @@ bursts from the 2nd cycle on, and the worst arms with what characterises them.
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import math
@@ -26,8 +27,9 @@ from typing import Any
 import numpy as np
 
 from .. import metrics as mt
+from ..errors import ConfigError
 from ..io import atomic_write_text
-from .any_arm import SKIP, TARGETS, arm_identification, evaluate_arm
+from .any_arm import SKIP, TARGETS, arm_identification, evaluate_arm, parse_settings, write_doc
 
 #: baselines whose saturation is counted (every registered preset but NSMC's own)
 NSMC_PRESETS = ("nsmc", "nsmc_recommended", "smc_model_free", "nsmc_recommended_model_free")
@@ -226,3 +228,38 @@ def population_table(rows: list[dict[str, Any]], command: str, worst: int = 5) -
                      f"{bm.min():.2g} .. {bm.max():.2g} | " + " | ".join(cells) + " | "
                      + (", ".join(miss) or "-") + " |")
     return "\n".join(lines) + "\n"
+
+
+def population_main(args: argparse.Namespace) -> int:
+    """nsmc any-arm --population: the rule (or a --set variant) on generated arms."""
+    for flag, value in (("--arms", args.arms), ("--config", args.config),
+                        ("--nn1-scale", args.nn1_scale), ("--perturb", args.perturb)):
+        if value is not None:
+            raise ConfigError(flag, value, "left out with --population (the generated arms "
+                              "run the rule, or a --set variant of it)")
+    settings = parse_settings(args.set or [])
+
+    if args.population < 1:
+        raise ConfigError("--population", args.population, "an integer >= 1")
+    if args.seed < 0:
+        raise ConfigError("--seed", args.seed, "an integer >= 0")
+    if args.jobs < 1:
+        raise ConfigError("--jobs", args.jobs, "an integer >= 1")
+    out = Path(args.out)
+    rows = run_population(args.population, args.seed, out, identify=args.identify,
+                          cycles=args.cycles, seeds=args.seeds, baselines=args.baselines,
+                          jobs=args.jobs, quiet=args.quiet, settings=settings)
+    command = (f"nsmc any-arm --population {args.population} --seed {args.seed} "
+               f"--identify {args.identify} --cycles {args.cycles} --seeds {args.seeds}"
+               + (" --baselines" if args.baselines else "")
+               + "".join(f" --set '{x}'" for x in args.set or []))
+    text = population_table(rows, command)
+    stem = f"population_{args.identify}{variant_tag(settings)}"
+    atomic_write_text(out / f"{stem}.json",
+                      json.dumps({"rows": rows, "settings": settings}, indent=1, default=str))
+    atomic_write_text(out / f"{stem}.md", text)
+    if args.doc:
+        write_doc(Path(args.doc), text, args.marker)
+    print(text)
+    print(f"nsmc any-arm: wrote {out / f'{stem}.md'}", file=sys.stderr)
+    return 0

@@ -96,7 +96,7 @@ def identify_robot(robot: Any, reference: Any, *, Ts: float, tau_max: Any,
     at the end): the robot is the clock, one command per state. The robot must be at
     rest at ``reference``'s start pose. A missing state (``timeout`` s) or a breached
     envelope stops the program with zero torque and raises IdentificationError."""
-    from ..deploy.packets import COMMAND_STOP
+    from ..deploy.packets import COMMAND_STOP, STATE_MISSED
 
     program = Program(reference, tau_max, Ts, settings)
     robot.connect(timeout)
@@ -109,6 +109,8 @@ def identify_robot(robot: Any, reference: Any, *, Ts: float, tau_max: Any,
                     f"identification stopped: no robot state within {timeout:g} s at "
                     f"sample {program.k} of {program.n_samples}")
             last = s.sequence
+            if s.flags & STATE_MISSED:
+                program.previous_command_missed()
             tau = program.step(float(s.t), np.asarray(s.q, float), np.asarray(s.dq, float))
             robot.write_command(s.sequence, tau)
         s = robot.read_state(timeout)

@@ -193,6 +193,8 @@ class Program:
         self.log_exc = np.zeros((k, m))
         self.k = 0
         self.breach: str | None = None
+        #: commands the robot reported as not applied (previous_command_missed)
+        self.missed = 0
         self.fits: list[dict[str, Any]] = []
         self._tau = np.zeros(m)
         self._integral = np.zeros(m)
@@ -242,6 +244,20 @@ class Program:
                 ramp * st.swing * w * np.cos(w * tt), -ramp * st.swing * w * w * np.sin(w * tt))
 
     # --- the step -------------------------------------------------------------------
+    def previous_command_missed(self) -> None:
+        """The robot says the last command did not reach it in time and it held the
+        torque before it over that period (a state flag): the log takes the torque that
+        acted, so the fits regress on what the plant received."""
+        k = self.k - 1
+        if 0 <= k < self.n_samples:
+            if k == 0:
+                self.log_tau[k] = 0.0
+                self.log_exc[k] = 0.0
+            else:
+                self.log_tau[k] = self.log_tau[k - 1]
+                self.log_exc[k] = self.log_exc[k - 1]
+            self.missed += 1
+
     def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         k = self.k
         tau = self._tau

@@ -109,7 +109,8 @@ def _rk4_combine(q, dq, dq2, dq3, dq4, a1, a2, a3, a4, h, q_next, dq_next):
         dq_next[i] = dq[i] + k * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
 
 
-def _pinocchio() -> Any:
+def pinocchio_module() -> Any:
+    """The pinocchio package, or a ConfigError saying how to install it."""
     try:
         import pinocchio
     except ImportError as exc:  # pragma: no cover - exercised only without the extra
@@ -175,7 +176,7 @@ class PinocchioPlant(PlantBase):
         joint_names: Sequence[str] | None = None,
         payload_offset: ArrayLike = (0.0, 0.0, 0.0),
     ) -> None:
-        pin = _pinocchio()
+        pin = pinocchio_module()
         self._pin = pin
         if not isinstance(model, pin.Model):
             raise ConfigError("model", type(model).__name__, "a pinocchio.Model")
@@ -322,7 +323,7 @@ class PinocchioPlant(PlantBase):
         **kwargs
             Keyword arguments of :class:`PinocchioPlant`.
         """
-        pin = _pinocchio()
+        pin = pinocchio_module()
         path = os.fspath(path)
         if not os.path.isfile(path):
             raise ConfigError("urdf", path, "an existing URDF file")

@@ -111,9 +111,9 @@ def _peak(plant: Any, ref: Sinusoid, samples: int = 400) -> np.ndarray:
 
 def population_arm(seed: int, index: int) -> ArmPreset:
     """Arm ``index`` of the population drawn with ``seed``."""
-    from .pinocchio_plant import PinocchioPlant, _pinocchio
+    from .pinocchio_plant import PinocchioPlant, pinocchio_module
 
-    pin = _pinocchio()
+    pin = pinocchio_module()
     d = _draw(seed, index)
     model = _model(pin, d)
     m = d["m"]
