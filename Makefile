@@ -16,11 +16,15 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)  ## reproduce the paper on the built-in default (results/paper/)
 	$(BIN)/nsmc reproduce --out results/paper
 
+# two worker processes (pytest-xdist; the longest tests are collected first, tests/conftest.py).
+# --dist load: measured 5 min 28 s from an empty numba cache against 7 min 55 s with worksteal
+XDIST := -n 2 --dist load
+
 test: $(STAMP)  ## the whole default test suite
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(XDIST)
 
 test-all: $(STAMP)  ## including slow studies
-	$(BIN)/python -m pytest -q --runslow
+	$(BIN)/python -m pytest -q $(XDIST) --runslow
 
 bench: $(STAMP)  ## speed benchmarks (ratios against references measured in the same run)
 	$(BIN)/python benchmarks/bench.py --json results/bench.json

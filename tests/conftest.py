@@ -10,6 +10,9 @@ def pytest_addoption(parser):
 
 
 def pytest_collection_modifyitems(config, items):
+    # the longest tests first: with two workers (make test) neither is left running one
+    # alone at the end
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)
     if config.getoption("--runslow"):
         return
     skip = pytest.mark.skip(reason="slow study: run with --runslow (make test-all)")

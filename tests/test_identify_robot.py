@@ -11,6 +11,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from nsmc.deploy.udp_bridge import UdpRobot
 from nsmc.experiments.config import load_config
@@ -35,6 +36,7 @@ duration = 10.0
 WAIT = 90.0
 
 
+@pytest.mark.long
 def test_identify_through_the_udp_bridge(tmp_path):
     """robot-sim in its own process (the robot's clock must not share this process's
     interpreter lock with the experiment), braking only after 50 missed periods in a

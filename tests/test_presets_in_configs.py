@@ -1,5 +1,6 @@
-"""Every registered controller preset runs from a config on the analytic arm, UR5 and
-Panda, and a bad hyperparameter of each is one line naming ``controller.<field>``.
+"""Every registered controller preset runs from a config on the analytic arm and on UR5
+or Panda (both with --runslow), and a bad hyperparameter of each is one line naming
+``controller.<field>``.
 
 Parametrised over the registry itself (``nsmc.controllers.presets()``): a controller
 added later is covered without an edit here, and the bad-parameter table below must
@@ -52,8 +53,19 @@ def _config(plant: str, kind: str, extra: str = "") -> str:
     return text + "[run]\nduration = 0.8\ninitial_error = 0.02\n"
 
 
-@pytest.mark.parametrize("plant", ["two_link", "ur5", "panda"])
-@pytest.mark.parametrize("kind", list(presets()))
+def _preset_arm_cases() -> list:
+    """Every preset on the analytic arm and on one Pinocchio arm (UR5 and Panda in
+    turn) by default; the other Pinocchio arm of each with --runslow (make test-all)."""
+    cases = []
+    for i, kind in enumerate(presets()):
+        cases.append(pytest.param(kind, "two_link", id=f"{kind}-two_link"))
+        for j, plant in enumerate(("ur5", "panda")):
+            marks = () if (i + j) % 2 == 0 else (pytest.mark.slow,)
+            cases.append(pytest.param(kind, plant, marks=marks, id=f"{kind}-{plant}"))
+    return cases
+
+
+@pytest.mark.parametrize(("kind", "plant"), _preset_arm_cases())
 def test_every_preset_runs_from_a_config(tmp_path, kind, plant):
     cfg = tmp_path / "c.toml"
     cfg.write_text(_config(plant, kind))

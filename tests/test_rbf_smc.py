@@ -39,6 +39,7 @@ def _weight_norms(ctrl: RBFSMC, segments: int, length: float) -> list[float]:
     return norms
 
 
+@pytest.mark.long
 def test_weights_stay_bounded_under_a_persistent_disturbance_and_drift_without_modification():
     # 100 s segments: the disturbance and the reference (period 4 s) realign every 100 s
     with_mod = _weight_norms(build_controller("rbf_smc", ARM, 0.002, reference=REF), 4, 100.0)

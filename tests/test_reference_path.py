@@ -48,12 +48,16 @@ def assert_paths_agree(controller, duration: float, arm: TwoLinkArm | None = Non
         np.testing.assert_allclose(a, b, rtol=0, atol=U_RTOL * scale, err_msg=name)
 
 
+@pytest.mark.long
 def test_nsmc_paper_rate_matches_reference_over_paper_run():
     assert_paths_agree(NSMC.paper(nn2_increments="rate"), 20.0)
 
 
-def test_model_free_smc_matches_reference_over_paper_run():
-    assert_paths_agree(NSMC.model_free(), 20.0)
+@pytest.mark.parametrize("duration", [5.0, pytest.param(20.0, marks=pytest.mark.slow)])
+def test_model_free_smc_matches_reference_over_paper_run(duration):
+    """The first 5 s (the transient and the first cycle) by default; the whole paper
+    run with --runslow (the NSMC test above runs it whole by default)."""
+    assert_paths_agree(NSMC.model_free(), duration)
 
 
 def test_sigmoid_smc_with_nominal_model_matches_reference():

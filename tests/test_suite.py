@@ -223,6 +223,7 @@ def test_the_html_leaderboard_is_self_contained_with_a_table_per_cell(small):
     assert page.count('src="data:image/png;base64,') == len(pngs)
 
 
+@pytest.mark.long
 def test_a_killed_suite_resumes_exactly(tmp_path):
     """SIGKILL mid-run: the resumed suite runs only the runs without files, none twice;
     the finished runs' files are not rewritten."""

@@ -135,6 +135,7 @@ def test_a_damaged_point_file_is_moved_aside_and_run_again(tmp_path, capsys, dam
     assert [r["rms_error"] for r in again["points"]] == [r["rms_error"] for r in first["points"]]
 
 
+@pytest.mark.long
 def test_a_killed_sweep_leaves_no_worker_and_resumes_exactly(tmp_path):
     """SIGKILL of `nsmc sweep`: its workers die with it (no point is written after the
     kill), a second sweep into the same folder is refused while one runs, and the
