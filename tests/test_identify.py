@@ -5,6 +5,7 @@ the envelope that stops it, and the JSON round trip."""
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -146,13 +147,11 @@ class _DroppingRobot:
     holds the torque before it) and the next state says so unless ``flag`` is off."""
 
     def __init__(self, plant, q0, Ts, p_miss, flag=True, seed=3):
-        from types import SimpleNamespace
         self.plant, self.Ts, self.flag = plant, Ts, flag
         self.q, self.dq = np.array(q0, float), np.zeros(plant.n_joints)
         self.held = np.zeros(plant.n_joints)
         self.rng = np.random.default_rng(seed)
         self.p_miss, self.k, self.missed = p_miss, 0, False
-        self._state = SimpleNamespace
         self.dropped = 0
 
     def connect(self, timeout):
@@ -161,7 +160,7 @@ class _DroppingRobot:
     def read_state(self, timeout):
         from nsmc.deploy.packets import STATE_MISSED
         flags = STATE_MISSED if (self.missed and self.flag) else 0
-        return self._state(sequence=self.k, flags=flags, t=self.k * self.Ts,
+        return SimpleNamespace(sequence=self.k, flags=flags, t=self.k * self.Ts,
                            q=self.q.copy(), dq=self.dq.copy())
 
     def write_command(self, sequence, tau, flags=0):

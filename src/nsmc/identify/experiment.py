@@ -193,8 +193,6 @@ class Program:
         self.log_exc = np.zeros((k, m))
         self.k = 0
         self.breach: str | None = None
-        #: commands the robot reported as not applied (previous_command_missed)
-        self.missed = 0
         self.fits: list[dict[str, Any]] = []
         self._tau = np.zeros(m)
         self._integral = np.zeros(m)
@@ -256,7 +254,6 @@ class Program:
             else:
                 self.log_tau[k] = self.log_tau[k - 1]
                 self.log_exc[k] = self.log_exc[k - 1]
-            self.missed += 1
 
     def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         k = self.k
