@@ -675,7 +675,7 @@ class NSMC(Controller):
     @classmethod
     def paper(cls, plant: Any = None, reference: Any = None, identification: Any = None,
               **overrides: Any) -> NSMC:
-        """The faithful form with every published value (EQUATIONS.md).
+        """The faithful form with every published value (docs/equations.md).
 
         With a ``plant``, the published gains carry over as fractions of the published
         arm's torque limits (:func:`faithful_sizing`); on the paper arm that is the

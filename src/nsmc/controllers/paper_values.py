@@ -1,8 +1,8 @@
 """The published experimental values of Ertugrul & Kaynak (2000), Sec. 5.
 
 The SCARA experiment's initial sliding-surface slopes, gains, their limits, the NN2
-rates, NN1's learning rate and the sample time, as restated in EQUATIONS.md
-("Published experimental values"). NSMC's faithful form uses all of them; the
+rates, NN1's learning rate and the sample time, as restated in docs/equations.md
+("Published values"). NSMC's faithful form uses all of them; the
 classical SMC baselines start from the same G and K, as the paper compares them.
 """
 
