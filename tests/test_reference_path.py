@@ -71,9 +71,40 @@ def test_sigmoid_smc_with_nominal_model_matches_reference():
     dict(nn2_increments="rate", integral="trapezoid", integral_leak=0.5,
          integral_reset=True, boundary_layer=0.05),
     dict(nn2_increments="rate", boundary_layer_rule=False, adapt_stop_error=0.0),
-], ids=["per_sample", "bias+exact", "trapezoid+leak+reset", "no_boundary_layer"])
+    dict(nn2_increments="rate", nn1_hidden="per_joint", nn1_bias=True),
+    dict(nn2_increments="rate", nn1_dead_zone=0.01, nn1_weight_max=0.5,
+         nn1_inputs="desired"),
+], ids=["per_sample", "bias+exact", "trapezoid+leak+reset", "no_boundary_layer",
+        "per_joint+bias", "dead_zone+weight_max+desired"])
 def test_nsmc_options_match_reference(overrides):
     assert_paths_agree(NSMC.paper(**overrides), 2.0)
+
+
+def test_recommended_nsmc_matches_reference():
+    """The form users run: per-joint hidden groups, the sample-rate guard, its sizing."""
+    assert_paths_agree(NSMC.recommended(), 4.0)
+
+
+def test_the_sample_rate_guard_matches_reference_when_it_fires():
+    # NN2 held, so K changes only when the guard scales it: a level of 0.005 makes it
+    # fire (12 times in this run, measured)
+    c = NSMC.recommended(adapt_nn2=False, gain_backoff_level=0.005)
+    r = simulate(smooth_arm(), c, paper_reference(), 2.0, initial_error=E0)
+    K = r.diagnostics["K"]
+    assert np.any(np.diff(K, axis=0) != 0.0), "the guard should fire in this run"
+    assert_paths_agree(NSMC.recommended(adapt_nn2=False, gain_backoff_level=0.005), 2.0)
+
+
+@pytest.mark.parametrize(("overrides", "field"), [
+    (dict(nn1_step="normalised"), "nn1_step"),
+    (dict(nn1_step="sliding_rate"), "nn1_step"),
+    (dict(nn1_leak=0.1), "nn1_leak"),
+])
+def test_the_reference_refuses_what_it_does_not_implement(overrides, field):
+    from nsmc.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=f"reference.{field}"):
+        simulate_reference(smooth_arm(), NSMC.paper(**overrides), paper_reference(), 0.1)
 
 
 def test_comparison_detects_a_different_law():

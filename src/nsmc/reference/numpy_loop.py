@@ -15,7 +15,10 @@ limits, is held over ``substeps`` RK4 steps of Ts / substeps. No delay, sensor n
 quantisation, disturbance or plant change.
 
 Supported: the two-link arm (:class:`~nsmc.plants.TwoLinkArm`, both friction forms),
-:class:`~nsmc.controllers.NSMC` (every option) and :class:`~nsmc.controllers.SMC`
+:class:`~nsmc.controllers.NSMC` (the printed method and its options, per-joint hidden
+groups, NN1's dead zone, weight bound and desired-only inputs, the sample-rate guard;
+the normalised and sliding-rate steps and NN1's leak are refused by name) and
+:class:`~nsmc.controllers.SMC`
 (every switching function; a nominal two-link arm is re-implemented here, any other
 nominal model is called through its ``mass_matrix``/``bias``).
 """
@@ -149,11 +152,37 @@ class NSMCReference:
         self.use_nn1 = bool(hyper["use_nn1"])
         self.learn_nn1 = bool(hyper["learn_nn1"])
         self.adapt_nn2 = bool(hyper["adapt_nn2"])
+        self.desired_only = hyper["nn1_inputs"] == "desired"
+        self.dead_zone = float(hyper["nn1_dead_zone"])
+        self.weight_max = float(hyper["nn1_weight_max"])
+        # the sample-rate guard: a sign change of S_j beyond +-level in one sample
+        self.backoff = float(hyper["gain_backoff"])
+        self.backoff_floor = float(hyper["gain_backoff_floor"])
+        self.backoff_level = float(hyper["gain_backoff_level"])
+        # per-joint hidden groups: output j reads (and trains) only its own block of
+        # hidden units and the bias unit; the other weights start at 0 and stay 0
+        self.out_mask: FloatArray | None = None
+        for name, plain in (("nn1_step", "plain"), ("nn1_leak", 0.0)):
+            if hyper[name] != plain:
+                raise ConfigError(f"reference.{name}", hyper[name],
+                                  f"{plain!r} (the numpy reference implements the plain "
+                                  "backpropagation step without a leak)")
         # without bias inputs the bias columns multiply zero and never change: drop them
         W_z = np.array(state["W_z"], dtype=float)
         W_y = np.array(state["W_y"], dtype=float)
         self.W_z = W_z if self.bias else W_z[:, : 2 * n].copy()
         self.W_y = W_y if self.bias else W_y[:, : 4 * n].copy()
+        if hyper["nn1_hidden"] == "per_joint":
+            per = 4 * n // m  # hidden units per joint
+            mask = np.zeros_like(self.W_y)
+            for j in range(m):
+                mask[j, j * per:(j + 1) * per] = 1.0
+            if self.bias:
+                mask[:, 4 * n] = 1.0
+            if np.any(self.W_y * (1.0 - mask) != 0.0):
+                raise ConfigError("reference.W_y", "weights outside the joint's group",
+                                  "a per-joint NN1 state (other groups' weights 0)")
+            self.out_mask = mask
         self.G = np.array(state["G"], dtype=float)
         self.K = np.array(state["K"], dtype=float)
         self.I_h = np.array(state["int_h"], dtype=float)
@@ -167,12 +196,22 @@ class NSMCReference:
         m, n = self.m, self.n
         E = np.concatenate([qd - q, dqd - dq])  # (5)
         S = self.G @ E  # (6)
+        if self.backoff:
+            # S_j crossed the whole layer in one sample: joint j's K_jj (not below the
+            # floor x K_max,jj) and its NN1 output weights are scaled down
+            L = self.backoff_level
+            jumped = (S * self.S_prev < 0.0) & (np.abs(self.S_prev) >= L) & (np.abs(S) >= L)
+            for j in np.flatnonzero(jumped):
+                self.K[j, j] = max(self.backoff * self.K[j, j],
+                                   self.backoff_floor * self.K_max[j, j])
+                self.W_y[j] *= self.backoff
         hS = h_sigmoid(S)
         U_c = self.K @ hS  # (17)
         diag = {"S": S, "U_c": U_c, "G": self.G.copy(), "K": self.K.copy()}
 
-        # NN1 (22)-(23)
-        Z = np.concatenate([qd, dqd, q, dq]) / self.Z_max
+        # NN1 (22)-(23); with nn1_inputs = "desired" the X inputs are held at 0
+        X_in = np.zeros(n) if self.desired_only else np.concatenate([q, dq])
+        Z = np.concatenate([qd, dqd, X_in]) / self.Z_max
         if self.bias:
             Z = np.append(Z, 1.0)
         Y = h_sigmoid(self.W_z @ Z)
@@ -188,9 +227,15 @@ class NSMCReference:
         tau = U_eq + U_c  # (14)
 
         if self.use_nn1 and self.learn_nn1:
+            if self.dead_zone:  # no learning from an output whose U_c is small
+                dy = np.where(np.abs(U_c) < self.dead_zone * self.U_max, 0.0, dy)
             dz = (self.W_y[:, : 4 * n].T @ dy) * (1.0 - Y**2) * self.hidden_factor  # (30)
             self.W_z += self.mu * np.outer(dz, Z)  # (29)
-            self.W_y += self.mu * np.outer(dy, Y_in)  # (25)
+            dW_y = self.mu * np.outer(dy, Y_in)  # (25)
+            self.W_y += dW_y if self.out_mask is None else dW_y * self.out_mask
+            if np.isfinite(self.weight_max):  # projection onto [-w, w]
+                np.clip(self.W_z, -self.weight_max, self.weight_max, out=self.W_z)
+                np.clip(self.W_y, -self.weight_max, self.weight_max, out=self.W_y)
 
         # Int h(S_i) dt of (37)
         if self.reset_int:
