@@ -399,3 +399,18 @@ def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsy
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "reachable Dask scheduler" in err[0]
     assert not out.exists()
+
+
+def test_noise_levant_sizes_one_bound_per_joint_and_a_suite_without_nominal_draws(tmp_path):
+    ctx = arm_context("slotine_li", TINY)
+    L = suite_scenario("noise_levant").apply(ctx).options["levant_lipschitz"]
+    q0 = ctx.reference.evaluate(np.zeros(1))[0][0]
+    rows = np.abs(np.linalg.inv(ctx.plant.mass_matrix(q0))) @ np.asarray(ctx.plant.tau_max)
+    np.testing.assert_allclose(L, rows, rtol=1e-3)  # 4 significant digits are recorded
+    assert max(L) > 1.5 * min(L)  # one bound for both would be the larger one for each
+    out = tmp_path / "out"
+    run_suite(out, arms=["slotine_li"], scenarios=["noise_levant"], controllers=["pd"],
+              mode=TINY, scheduler="synchronous", progress=False)
+    assert list((out / "figures").glob("*pareto*.png"))
+    rec = json.loads(next((out / "points").glob("*.json")).read_text())
+    assert rec["config"]["options"]["levant_lipschitz"] == L

@@ -8,9 +8,13 @@
   error, L the bound on |q''|), and its residual error without noise is of the order
   of the discretisation's, L Ts.
 - It runs on both engines bit for bit, with every controller, and continues exactly.
+- A bound per joint acts on its own joint only; the identification's per-joint bound is
+  the acceleration the torque limits give at each pose.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -68,8 +72,8 @@ def test_levant_converges_in_the_time_the_theory_gives(L_factor, delta):
             est[:] = [x[0], x[1] - delta]
             qm_prev[:] = x[0]
             continue
-        sense(k, x, 1, 0.0, VELOCITY_LEVANT, Ts, np.zeros(2), False, qm_prev, qm, dqm, L,
-              est)
+        sense(k, x, 1, 0.0, VELOCITY_LEVANT, Ts, np.zeros(2), False, qm_prev, qm, dqm,
+              np.array([L]), est)
         errors.append(abs(dqm[0] - x[1]))
     errors = np.asarray(errors)
     tol = max(0.05 * delta, 4.0 * L * Ts)  # 4 L Ts: the discrete differentiator's floor
@@ -105,12 +109,80 @@ def test_levant_from_a_config(tmp_path):
     assert main(["run", str(cfg), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
 
 
+class TwoOscillators(PlantBase):
+    """Two uncoupled joints, q'' = -W^2 q whatever the torque."""
+
+    n_joints = 2
+    tau_max = np.array([1.0, 1.0])
+
+    def forward_dynamics(self, q, dq, tau):
+        return -W * W * q
+
+
+def test_a_per_joint_bound_acts_on_its_own_joint_only():
+    ref = Sinusoid(amplitude=(A, A), frequency=(0.5, 0.5), phase=(np.pi / 2, np.pi / 2))
+
+    def run(L):
+        opts = SimOptions(encoder_counts=4096, velocity_estimator="levant", levant_lipschitz=L)
+        return simulate(TwoOscillators(), PD(n_joints=2, Kp=0.0, Kd=0.0), ref, 2.0,
+                        options=opts, q0=[0.0, 0.0], dq0=[A * W, A * W]).dq_meas
+
+    both = run([5.0, 80.0])
+    assert np.array_equal(both[:, 0], run(5.0)[:, 0])
+    assert np.array_equal(both[:, 1], run(80.0)[:, 1])
+    assert not np.array_equal(both[:, 0], both[:, 1])
+
+
+def test_per_joint_bounds_on_both_engines_bit_for_bit():
+    arm = TwoLinkArm.paper()
+
+    def run(L, engine):
+        opts = SimOptions(encoder_counts=8192, velocity_estimator="levant", levant_lipschitz=L)
+        return simulate(arm, NSMC.recommended(), paper_reference(), 0.5, options=opts,
+                        initial_error=[0.1, 0.1], engine=engine)
+
+    same = run((50.0, 50.0), "compiled")
+    assert np.array_equal(same.dq_meas, run(50.0, "compiled").dq_meas)
+    apart = {e: run([50.0, 400.0], e) for e in ("compiled", "python")}
+    for f in ("q", "u", "dq_meas"):
+        assert np.array_equal(getattr(apart["compiled"], f), getattr(apart["python"], f)), f
+    assert not np.array_equal(apart["compiled"].dq_meas, same.dq_meas)
+
+
+def test_a_per_joint_bound_of_the_wrong_length_is_refused_by_name():
+    opts = SimOptions(velocity_estimator="levant", levant_lipschitz=[50.0, 60.0, 70.0])
+    with pytest.raises(ConfigError) as exc:
+        simulate(TwoLinkArm.paper(), PD(), paper_reference(), 0.1, options=opts)
+    assert exc.value.field == "sim.levant_lipschitz"
+    assert "2 (one per joint" in str(exc.value)
+
+
+def test_the_identified_bound_is_the_torque_limits_acceleration_at_each_pose():
+    from nsmc.identify import from_model
+
+    arm = TwoLinkArm.paper()
+    ident = from_model(arm, paper_reference(), 0.002)
+    L = ident.levant_lipschitz()
+    direct = np.max([np.abs(np.linalg.inv(arm.mass_matrix(np.asarray(q)))) @ arm.tau_max
+                     for q in ident.poses], axis=0)
+    np.testing.assert_allclose(L, direct, rtol=1e-9)
+    # the two joints' bounds differ: one L for both would be the larger for each
+    assert max(L) > 2.0 * min(L)
+    free = dataclasses.replace(ident, tau_max=[float("inf"), 300.0])
+    with pytest.raises(ConfigError) as exc:
+        free.levant_lipschitz()
+    assert exc.value.field == "identification.tau_max"
+
+
 @pytest.mark.parametrize(("kw", "field"), [
     ({"velocity_estimator": "kalman"}, "sim.velocity_estimator"),
     ({"velocity_estimator": "sensed", "velocity_from_position": True},
      "sim.velocity_estimator"),
     ({"levant_lipschitz": 0.0}, "sim.levant_lipschitz"),
     ({"levant_lipschitz": float("inf")}, "sim.levant_lipschitz"),
+    ({"levant_lipschitz": [50.0, -1.0]}, "sim.levant_lipschitz"),
+    ({"levant_lipschitz": []}, "sim.levant_lipschitz"),
+    ({"levant_lipschitz": [50.0, "a"]}, "sim.levant_lipschitz"),
 ])
 def test_bad_estimator_options(kw, field):
     with pytest.raises(ConfigError) as exc:

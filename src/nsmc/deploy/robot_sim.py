@@ -211,7 +211,7 @@ def run_robot(sc: Scenario, listen: tuple[str, int], duration: float, out_dir: s
         k_change = int(math.ceil(so.change_time / Ts - 1e-9))
     noise = _noise(sc, N + 1, m)
     use_noise = noise.shape[0] > 1
-    quant, vel_mode, lev_L = so.quant_step, so.velocity_mode, so.levant_lipschitz
+    quant, vel_mode, lev_L = so.quant_step, so.velocity_mode, so.levant_bounds(m)
     x = _initial_state(sc)
     qm_prev = np.zeros(m)
     est = np.zeros(2 * m)

@@ -150,7 +150,7 @@ def fig_pareto(ctx: FigureContext) -> Figure | None:
         return None
     fig = Figure(figsize=(13, 5.8), layout="constrained")
     ax_nom, ax_all = fig.subplots(1, 2)
-    first = "nominal" if "nominal" in plan.scenarios else plan.scenarios[0]
+    first = "nominal" if "nominal" in plan.scenarios else next(iter(plan.scenarios))
     points = []
     for i, c in enumerate(controllers):
         s = stats.get((arm, first, c))
@@ -222,7 +222,7 @@ def _pareto(points: list[tuple[float, float, str]]) -> list[tuple[float, float, 
                  "over the seeds, nominal scenario.", groups=("suite",))
 def fig_learning(ctx: FigureContext) -> Figure | None:
     arm, runs, plan = _arm_runs(ctx)
-    first = "nominal" if "nominal" in plan.scenarios else plan.scenarios[0]
+    first = "nominal" if "nominal" in plan.scenarios else next(iter(plan.scenarios))
     controllers = _ran(plan, runs)
     fig = Figure(figsize=(10, 5.5), layout="constrained")
     ax = fig.subplots()

@@ -85,10 +85,10 @@ class ArmContext:
         Peak |tau| of the inverse dynamics along one period of the reference, N m.
     ddq_max : float
         Largest |q_d''| over joints and time, rad/s^2.
-    accel_max : float
-        Largest joint acceleration the torque limits can give at the reference's
-        start, max_i sum_j |M(q_d(0))^-1|_ij tau_max,j, rad/s^2 (a bound on |q''| of a
-        closed loop that saturates, bias aside).
+    accel_max : array (m,)
+        Per joint i the largest acceleration the torque limits can give at the
+        reference's start, sum_j |M(q_d(0))^-1|_ij tau_max,j, rad/s^2 (a bound on
+        |q_i''| of a closed loop that saturates, bias aside).
     compiled : bool
         The arm runs on the compiled engine (the analytic two-link arm).
     """
@@ -101,7 +101,7 @@ class ArmContext:
     period: float
     peak_torque: np.ndarray
     ddq_max: float
-    accel_max: float
+    accel_max: np.ndarray
     compiled: bool = True
 
     @property
@@ -185,13 +185,13 @@ def initial_error(seed: int, n_joints: int) -> np.ndarray:
     return rng.uniform(-INITIAL_ERROR_MAX, INITIAL_ERROR_MAX, n_joints)
 
 
-def acceleration_bound(plant: Any, q: Any) -> float:
-    """max_i sum_j |M(q)^-1|_ij tau_max,j, rad/s^2 (inf without finite limits)."""
+def acceleration_bound(plant: Any, q: Any) -> np.ndarray:
+    """Per joint i, sum_j |M(q)^-1|_ij tau_max,j, rad/s^2 (inf without finite limits)."""
     limits = np.array(plant.tau_max, dtype=float)  # N m
     if not isinstance(plant, DynamicsModel):
         raise NotApplicable(f"{type(plant).__name__} has no mass matrix")
     Minv = np.linalg.inv(plant.mass_matrix(np.array(q, dtype=float)))
-    return float(np.max(np.abs(Minv) @ limits))
+    return np.abs(Minv) @ limits
 
 
 def inverse_dynamics_peak(plant: Any, reference: Any, period: float,
@@ -368,10 +368,12 @@ def _sensors(estimator: str) -> Callable[[ArmContext], ScenarioSetup]:
             # L bounds |q''| of the motion, transients and noise-driven motion included:
             # the reference's q_d'' is far too small (measured: L = 10 or 100 rad/s^2
             # loses the paper, Pelican and Slotine-Li arms under PD and NSMC)
-            if not math.isfinite(ctx.accel_max):
+            # (the same bound for every joint, the largest, made the other joints'
+            # velocities noisier: one per joint)
+            if not np.all(np.isfinite(ctx.accel_max)):
                 raise NotApplicable("no finite torque limits to bound the acceleration")
-            opts["levant_lipschitz"] = describe["levant_lipschitz"] = float(
-                f"{ctx.accel_max:.4g}")
+            opts["levant_lipschitz"] = describe["levant_lipschitz"] = [
+                float(f"{v:.4g}") for v in ctx.accel_max]
         return ScenarioSetup(options=opts, describe=describe)
     return apply
 
@@ -383,8 +385,8 @@ register_suite_scenario(
     _sensors("backward_difference"))
 register_suite_scenario(
     "noise_levant",
-    "The same sensors; velocity by Levant's robust exact differentiator, L = the largest "
-    "joint acceleration the torque limits give at the reference's start.",
+    "The same sensors; velocity by Levant's robust exact differentiator, L per joint = the "
+    "largest acceleration of that joint the torque limits give at the reference's start.",
     _sensors("levant"))
 
 

@@ -140,6 +140,28 @@ class Identification:
         """max |static torque| over the poses, (m,), N m."""
         return np.abs(np.asarray(self.static_torque, float)).max(axis=0)
 
+    @property
+    def acceleration_bound(self) -> np.ndarray:
+        """The largest joint acceleration the torque limits can give, per joint, (m,),
+        rad/s^2: max over the poses of sum_k |M^-1|_jk tau_max,k (bias aside; inf where
+        a limit is)."""
+        A = np.abs(np.asarray(self.inverse_mass, float))
+        with np.errstate(invalid="ignore"):
+            return (A @ np.asarray(self.tau_max, float)).max(axis=0)
+
+    def levant_lipschitz(self) -> list[float]:
+        """A per-joint L for Levant's differentiator (``SimOptions.levant_lipschitz``):
+        :attr:`acceleration_bound`, a bound on |q''| that holds even while the torque
+        saturates. One L for every joint would have to be the largest of them, and the
+        differentiator's error under noise grows as sqrt(L): each joint gets its own.
+        ConfigError where a joint has no finite torque limit."""
+        L = self.acceleration_bound
+        if not np.all(np.isfinite(L)):
+            raise ConfigError("identification.tau_max", self.tau_max,
+                              "finite torque limits (they bound the acceleration that sizes "
+                              "Levant's L)")
+        return [float(v) for v in L]
+
     def slope_limit(self, loop_gain: float, Ts: float | None = None) -> np.ndarray:
         """The largest feedback slope (N m per rad/s of velocity error, e.g. h'(0) G_v
         K_jj for K h(G E), or K_D) whose sampled loop gain slope b_max Ts stays at

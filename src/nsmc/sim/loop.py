@@ -62,9 +62,9 @@ def sense(k, x, m, quant, vel_mode, Ts, noise_row, use_noise, qm_prev, qm, dqm, 
 
     Positions are quantised (quant > 0) and get noise. Velocities (``vel_mode``): the
     true velocity plus noise; the backward difference of measured positions; or
-    Levant's robust exact differentiator of measured positions with Lipschitz bound
-    ``lev_L`` (rad/s^2, a bound on |q''|), its state est = [z0 (m), z1 (m)] advanced by
-    one explicit Euler step of Ts per sample. At k = 0 no earlier sample exists: the
+    Levant's robust exact differentiator of measured positions with Lipschitz bounds
+    ``lev_L`` (m,) (rad/s^2, a bound on each joint's |q''|), its state est = [z0 (m),
+    z1 (m)] advanced by one explicit Euler step of Ts per sample. At k = 0 no earlier sample exists: the
     sensed velocity is used (and starts the differentiator at z0 = q, z1 = it).
     ``qm_prev`` must hold the previous measured position and is updated.
     """
@@ -81,9 +81,9 @@ def sense(k, x, m, quant, vel_mode, Ts, noise_row, use_noise, qm_prev, qm, dqm, 
         elif vel_mode == VELOCITY_LEVANT and k > 0:
             e = est[i] - qm[i]
             se = 1.0 if e > 0.0 else (-1.0 if e < 0.0 else 0.0)
-            v0 = -LEVANT_L1 * math.sqrt(lev_L) * math.sqrt(abs(e)) * se + est[m + i]
+            v0 = -LEVANT_L1 * math.sqrt(lev_L[i]) * math.sqrt(abs(e)) * se + est[m + i]
             est[i] += Ts * v0
-            est[m + i] -= Ts * LEVANT_L0 * lev_L * se
+            est[m + i] -= Ts * LEVANT_L0 * lev_L[i] * se
             dqm[i] = est[m + i]
         else:
             dqm[i] = x[m + i] + (noise_row[m + i] if use_noise else 0.0)

@@ -48,10 +48,12 @@ class SimOptions:
         robust exact differentiator of measured positions (Levant, Automatica 34
         (1998)), which is far less sensitive to encoder quantisation. None: from
         ``velocity_from_position``.
-    levant_lipschitz : float
-        L of the Levant differentiator: a bound on |q''| of the motion, rad/s^2 (its
-        convergence time scales as 1/L, its error under quantisation eps as
-        sqrt(eps L)).
+    levant_lipschitz : float or sequence of floats (m,)
+        L of the Levant differentiator: a bound on |q''| of the motion, rad/s^2, for
+        every joint or one per joint (its convergence time scales as 1/L, its error
+        under quantisation eps as sqrt(eps L); one L for all joints sized for the
+        fastest makes the others' velocities noisier:
+        :meth:`nsmc.identify.Identification.levant_lipschitz` gives one per joint).
     noise_q, noise_dq : float
         Standard deviation of Gaussian noise added to measured positions (rad) and
         velocities (rad/s).
@@ -78,7 +80,7 @@ class SimOptions:
     encoder_counts: int | None = None
     velocity_from_position: bool = False
     velocity_estimator: str | None = None
-    levant_lipschitz: float = 100.0
+    levant_lipschitz: float | tuple[float, ...] = 100.0
     noise_q: float = 0.0
     noise_dq: float = 0.0
     noise_seed: int = 0
@@ -110,10 +112,16 @@ class SimOptions:
                 raise ConfigError("sim.velocity_estimator", self.velocity_estimator,
                                   "an estimator from positions, as velocity_from_position "
                                   "is true (or leave one of them out)")
-        if not (_is_real(self.levant_lipschitz) and np.isfinite(self.levant_lipschitz)
-                and self.levant_lipschitz > 0):
-            raise ConfigError("sim.levant_lipschitz", self.levant_lipschitz,
-                              "a bound on |q''| > 0 (rad/s^2)")
+        L = self.levant_lipschitz
+        if isinstance(L, list | tuple | np.ndarray):
+            # stored as a tuple: the options stay hashable and compare by value
+            object.__setattr__(self, "levant_lipschitz", tuple(L))
+            good = len(L) >= 1 and all(_is_real(v) and np.isfinite(v) and v > 0 for v in L)
+        else:
+            good = _is_real(L) and np.isfinite(L) and L > 0
+        if not good:
+            raise ConfigError("sim.levant_lipschitz", L,
+                              "a bound on |q''| > 0 (rad/s^2), or one per joint")
         for name in ("noise_q", "noise_dq"):
             v = getattr(self, name)
             if not (_is_real(v) and np.isfinite(v) and v >= 0):
@@ -143,6 +151,17 @@ class SimOptions:
             name = "backward_difference" if self.velocity_from_position else "sensed"
         return VELOCITY_ESTIMATORS.index(name)
 
+    def levant_bounds(self, m: int) -> np.ndarray:
+        """``levant_lipschitz`` as one bound per joint (m,), rad/s^2; ConfigError when
+        a per-joint sequence does not have m entries."""
+        L = self.levant_lipschitz
+        if isinstance(L, tuple):
+            if len(L) != m:
+                raise ConfigError("sim.levant_lipschitz", list(L),
+                                  f"one bound or {m} (one per joint of this plant)")
+            return np.array(L, dtype=float)
+        return np.full(m, float(L))
+
     @property
     def quant_step(self) -> float:
         """Position quantum, rad (0 for exact positions)."""
@@ -154,7 +173,9 @@ class SimOptions:
             "encoder_counts": self.encoder_counts,
             "velocity_from_position": self.velocity_from_position,
             "velocity_estimator": self.velocity_estimator,
-            "levant_lipschitz": self.levant_lipschitz,
+            "levant_lipschitz": (list(self.levant_lipschitz)
+                                 if isinstance(self.levant_lipschitz, tuple)
+                                 else self.levant_lipschitz),
             "noise_q": self.noise_q, "noise_dq": self.noise_dq, "noise_seed": self.noise_seed,
             "saturate": self.saturate,
             "disturbance": None if self.disturbance is None else repr(self.disturbance),

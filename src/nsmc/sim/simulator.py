@@ -315,6 +315,7 @@ def simulate(
     if int(reference.n_joints) != m:
         raise ConfigError("reference", reference.to_dict(), f"a {m}-joint reference")
     _check_sample_time(controller, opts)
+    opts.levant_bounds(m)  # a per-joint L of another length is refused before any work
     memory = LoopState.start(m)
     if continue_from is not None:
         memory = continue_from.loop_state
@@ -366,7 +367,7 @@ def simulate(
             rigid_loop_ref(spec), controller.params_, controller.state_, nom.topo, nom.body,
             nom.glob, controller.needs_model, t, qd, dqd, ddqd, dist,
             opts.disturbance is not None, noise, noise.shape[0] > 1, opts.Ts, opts.substeps,
-            opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_lipschitz,
+            opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_bounds(m),
             opts.saturate, opts.max_position, opts.max_velocity, x, k0, mem, True, N,
             out["q"], out["dq"], out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"],
             out_diag, np.zeros(m + 1))
@@ -382,7 +383,7 @@ def simulate(
             np.asarray(change.tau_max, float), k_change, loop_ref(spec), controller.params_,
             controller.state_, pn, controller.needs_model, t, qd, dqd, ddqd, dist,
             opts.disturbance is not None, noise, noise.shape[0] > 1, opts.Ts, opts.substeps,
-            opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_lipschitz,
+            opts.delay, opts.quant_step, opts.velocity_mode, opts.levant_bounds(m),
             opts.saturate, opts.max_position, opts.max_velocity, x, k0, mem, True, N,
             out["q"], out["dq"],
             out["u"], out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag, np.zeros(m + 1))
@@ -455,7 +456,7 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
     use_dist = opts.disturbance is not None
     h_sub = opts.Ts / opts.substeps
     quant, vel_mode, Ts = opts.quant_step, opts.velocity_mode, opts.Ts
-    lev_L = opts.levant_lipschitz
+    lev_L = opts.levant_bounds(m)
     delay, saturate = opts.delay, opts.saturate
     max_q, max_dq = opts.max_position, opts.max_velocity
     substeps = range(opts.substeps)
@@ -593,6 +594,7 @@ def simulate_batch(
         raise ConfigError("batch", sorted(c.__name__ for c in classes),
                           "one controller class on two-link arm plants, or on plants of "
                           "one joint count that offer rigid_body_model()")
+    opts.levant_bounds(m)
     for c in ctrl_list:
         _check_sample_time(c, opts)
         if not _uses_builtin_step(c):
@@ -670,7 +672,7 @@ def simulate_batch(
     assert spec is not None
     common = (needs_model, t, qd, dqd, ddqd, dist, opts.disturbance is not None, noise,
               noise.shape[1] > 1, opts.Ts, opts.substeps, opts.delay, opts.quant_step,
-              opts.velocity_mode, opts.levant_lipschitz, opts.saturate, opts.max_position,
+              opts.velocity_mode, opts.levant_bounds(m), opts.saturate, opts.max_position,
               opts.max_velocity, x, 0, mem, record, k_stat, out["q"], out["dq"], out["u"],
               out["u_cmd"], out["q_meas"], out["dq_meas"], out_diag, stat, status, n_run)
     if arm_batch:
