@@ -64,8 +64,9 @@ def sense(k, x, m, quant, vel_mode, Ts, noise_row, use_noise, qm_prev, qm, dqm, 
     true velocity plus noise; the backward difference of measured positions; or
     Levant's robust exact differentiator of measured positions with Lipschitz bounds
     ``lev_L`` (m,) (rad/s^2, a bound on each joint's |q''|), its state est = [z0 (m),
-    z1 (m)] advanced by one explicit Euler step of Ts per sample. At k = 0 no earlier sample exists: the
-    sensed velocity is used (and starts the differentiator at z0 = q, z1 = it).
+    z1 (m)] advanced by one explicit Euler step of Ts per sample. At k = 0 no earlier
+    sample exists: the sensed velocity is used (and starts the differentiator at z0 = q,
+    z1 = it).
     ``qm_prev`` must hold the previous measured position and is updated.
     """
     for i in range(m):
