@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from nsmc.cli import main
@@ -29,7 +30,12 @@ def test_identify_from_model_writes_the_json(tmp_path, capsys):
                  str(out)]) == 0
     ident = load_identification(out)
     assert ident.source == "model" and ident.n_joints == 6
-    assert "wrist_3_joint" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "wrist_3_joint" in printed
+    # the per-joint Levant bounds a config can take as they are printed
+    line = next(x for x in printed.splitlines() if "sim.levant_lipschitz = [" in x)
+    shown = [float(v) for v in line.split("[")[1].split("]")[0].split(",")]
+    np.testing.assert_allclose(shown, ident.levant_lipschitz(), rtol=1e-3)
 
 
 def test_identify_experiment_on_the_paper_arm(tmp_path):

@@ -190,6 +190,10 @@ class Identification:
                 f"  {self.static_peak[j]:12.4g}  {self.friction_viscous[j]:.3g}  "
                 f"{self.friction_coulomb[j]:.3g}  {self.noise_q[j]:.2g}  "
                 f"{self.ueq_peak[j]:.4g}")
+        L = self.acceleration_bound
+        if np.all(np.isfinite(L)):
+            lines.append("  Levant's L per joint, sim.levant_lipschitz = ["
+                         + ", ".join(f"{v:.4g}" for v in L) + "] (rad/s^2)")
         return lines
 
     # --- JSON -----------------------------------------------------------------------
