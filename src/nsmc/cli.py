@@ -15,6 +15,7 @@ from typing import NoReturn
 from . import __version__
 from .errors import ConfigError
 from .identify.experiment import IdentificationError
+from .plugins import load_entry_points, load_plugins
 
 # modules providing register(subparsers)
 COMMANDS = [
@@ -46,6 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "(Ertugrul & Kaynak, Mechatronics 2000).",
     )
     parser.add_argument("--version", action="version", version=f"nsmc {__version__}")
+    parser.add_argument("--plugin", metavar="FILE.py|MODULE", action="append", default=[],
+                        help="import this module first (repeatable): the plants, arms, "
+                             "controllers, scenarios, metrics and figures it registers are "
+                             "known to the command (docs/guide/own_plant.md)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
         try:
@@ -58,7 +63,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _plugin_arguments(argv: list[str]) -> list[str]:
+    """The ``--plugin`` values given before the command (they must be imported before
+    the command's parser lists the registered names)."""
+    out, i = [], 0
+    while i < len(argv) and argv[i].startswith("-"):
+        a = argv[i]
+        if a == "--plugin" and i + 1 < len(argv):
+            out.append(argv[i + 1])
+            i += 2
+            continue
+        if a.startswith("--plugin="):
+            out.append(a.partition("=")[2])
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        load_entry_points()
+        load_plugins(_plugin_arguments(argv))
+    except ConfigError as exc:
+        print(f"nsmc: error: {exc}", file=sys.stderr)
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..errors import ConfigError, real_array
 from ..io import atomic_path, read_npz, to_jsonable
-from ..plants.base import DynamicsModel, InPlaceDynamics, VariantPlant  # protocols only
+from ..plants.base import DynamicsModel, InPlaceDynamics, NominalCopy  # protocols only
 from .layout import StateLayout
 
 FloatArray = np.ndarray
@@ -408,11 +408,18 @@ def nominal_model(plant: Any, scale: float = 1.0) -> Any:
     if not (isinstance(scale, int | float) and not isinstance(scale, bool)
             and np.isfinite(scale) and scale > 0):
         raise ConfigError("controller.nominal_scale", scale, "a factor > 0")
-    if not isinstance(plant, VariantPlant):
+    if not isinstance(plant, NominalCopy):
         raise ConfigError("controller.kind", "model-based",
-                          f"a plant that can provide a nominal model (nominal_copy), not "
-                          f"{type(plant).__name__}")
-    return plant.nominal_copy(float(scale))
+                          f"a plant with nominal_copy(scale) returning its nominal model "
+                          f"(mass_matrix(q), bias(q, dq)); {type(plant).__name__} lacks "
+                          f"nominal_copy")
+    nominal = plant.nominal_copy(float(scale))
+    if not isinstance(nominal, DynamicsModel):
+        raise ConfigError("controller.kind", "model-based",
+                          f"a plant whose nominal_copy(scale) has mass_matrix(q) and "
+                          f"bias(q, dq); {type(plant).__name__}'s returns "
+                          f"{type(nominal).__name__}")
+    return nominal
 
 
 def check_nominal(name: str, nominal: Any, m: int) -> None:

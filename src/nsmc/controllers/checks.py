@@ -9,9 +9,12 @@ controller and raises AssertionError with a reason.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
+from ..errors import ConfigError
+from ..plants.base import PlantReport
 from .base import Controller, n_diag
 
 Check = Callable[[Controller], None]
@@ -134,3 +137,25 @@ def check_controller(controller: Controller, seed: int = 0) -> None:
             chk(controller)
         except AssertionError as exc:
             raise AssertionError(f"{name}: {exc}") from None
+
+
+def plant_support(plant: Any, Ts: float = 0.002, reference: Any = None,
+                  seed: int = 0) -> PlantReport:
+    """:func:`nsmc.plants.check_plant` of ``plant``, with every registered preset built
+    for it at sample time ``Ts`` (s) and ``reference`` (None: the presets' defaults):
+    the report's ``controllers`` maps each preset to None, or to the reason it cannot be
+    built (its ConfigError, e.g. the capability it needs and the plant lacks)."""
+    from dataclasses import replace
+
+    from ..plants.base import check_plant
+    from .registry import build_controller, presets
+
+    report = check_plant(plant, seed)
+    reasons: dict[str, str | None] = {}
+    for name in presets():
+        try:
+            build_controller(name, plant, Ts, reference=reference).reset(seed)
+            reasons[name] = None
+        except ConfigError as exc:
+            reasons[name] = exc.allowed
+    return replace(report, controllers=reasons)

@@ -55,6 +55,7 @@ import numpy as np
 from ..controllers.registry import build_controller, preset
 from ..errors import ConfigError
 from ..plants import TwoLinkArm, TwoLinkArmParams, VariantPlant
+from ..plugins import load_module, load_object
 from ..sim import SimOptions
 from ..trajectories import reference_from_dict
 from .pipeline import Scenario
@@ -137,7 +138,10 @@ def _no_extra(section: dict[str, Any], where: str, allowed: list[str]) -> None:
 def _plant(cfg: dict[str, Any], base: Path) -> Any:
     """The plant of a config: a registered plant kind (:func:`register_plant_kind`)."""
     cfg = dict(cfg)
-    kind = cfg.pop("kind", "two_link")
+    if "python" in cfg and cfg.get("kind", "python") != "python":
+        raise ConfigError("plant.kind", cfg["kind"], "left out (or \"python\") with "
+                                                    "plant.python")
+    kind = cfg.pop("kind", "python" if "python" in cfg else "two_link")
     build = PLANT_KINDS.get(kind) if isinstance(kind, str) else None
     if build is None:
         raise ConfigError("plant.kind", kind, f"one of {tuple(PLANT_KINDS)}")
@@ -161,6 +165,46 @@ def no_extra_keys(section: dict[str, Any], where: str, allowed: list[str]) -> No
     """ConfigError naming the first key of ``section`` (after the known ones were
     taken out) as not one of ``allowed``."""
     _no_extra(section, where, allowed)
+
+
+@register_plant_kind("python")
+def _python_plant(cfg: dict[str, Any], base: Path) -> Any:
+    """A user's own plant: python = "myarm.py:VerticalArm" (a file relative to the
+    config's folder, or "package.module:Name"): a class or function called with the
+    section's other keys as keyword arguments, returning a plant."""
+    from ..plants.base import missing_members
+
+    spec = cfg.pop("python", None)
+    if spec is None:
+        raise ConfigError("plant.python", None, "'myarm.py:ClassName', the plant to load")
+    make = load_object(spec, "plant.python", base)
+    if not callable(make):
+        raise ConfigError("plant.python", spec, "a class or function that returns a plant")
+    try:
+        signature = inspect.signature(make)
+    except (TypeError, ValueError):
+        signature = None
+    if signature is not None and not any(
+            p.kind is p.VAR_KEYWORD for p in signature.parameters.values()):
+        names = [n for n, p in signature.parameters.items()
+                 if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        _no_extra({k: v for k, v in cfg.items() if k not in names}, "plant",
+                  ["python"] + names)
+    try:
+        plant = make(**cfg)
+    except ConfigError:
+        raise
+    except Exception as exc:  # the user's constructor refused the keys' values
+        text = str(exc).strip().splitlines()
+        raise ConfigError("plant", {"python": spec, **cfg},
+                          f"arguments {spec} accepts ({type(exc).__name__}: "
+                          f"{text[0] if text else ''})") from None
+    missing = missing_members(plant, "Plant")
+    if missing:
+        raise ConfigError("plant.python", spec,
+                          f"a plant: {type(plant).__name__} lacks {', '.join(missing)} "
+                          "(subclass nsmc.plants.PlantBase)")
+    return plant
 
 
 @register_plant_kind("two_link")
@@ -283,6 +327,9 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
     an ``nsmc identify`` JSON, relative to the config's folder) sizes it from what the
     arm showed."""
     cfg = dict(cfg)
+    user = cfg.pop("python", None)
+    if user is not None:
+        cfg.setdefault("kind", _user_controller(user, cfg.get("kind"), base))
     kind = cfg.pop("kind", "nsmc")
     ident = cfg.pop("identification", None)
     if ident is not None:
@@ -341,6 +388,29 @@ def _controller(cfg: dict[str, Any], plant: Any, Ts: float, reference: Any = Non
             raise ConfigError(f"controller.{k}", v, f"left out: kind {kind!r} sets it "
                                                     f"({k} = {params[k]!r})")
     return c
+
+
+def _user_controller(spec: Any, kind: Any, base: Path | None) -> str:
+    """Load a user's controller module (python = "mylaw.py" or "mylaw.py:MyLaw"); the
+    config kind: the class's registered kind, or the ``kind`` the config gives."""
+    from ..controllers.registry import presets, spec_of
+
+    where = base if base is not None else Path(".")
+    if isinstance(spec, str) and ":" in spec:
+        cls = load_object(spec, "controller.python", where)
+        reg = spec_of(cls) if isinstance(cls, type) else None
+        if reg is None:
+            raise ConfigError("controller.python", spec,
+                              "a controller class registered with @register_controller")
+        if kind is not None and kind != reg.kind and preset(kind).cls is not cls:
+            raise ConfigError("controller.kind", kind, f"left out, or a preset of {spec} "
+                                                       f"(its kind is {reg.kind!r})")
+        return str(reg.kind)
+    load_module(spec, "controller.python", where)
+    if kind is None:
+        raise ConfigError("controller.kind", None, f"the kind {spec} registers, one of "
+                                                   f"{tuple(presets())}")
+    return str(kind)
 
 
 def _same_value(a: Any, b: Any) -> bool:

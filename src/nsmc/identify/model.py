@@ -59,7 +59,7 @@ def _friction_law(plant: Any, m: int) -> tuple[np.ndarray, np.ndarray]:
     """(F_v, F_c) from the plant's friction(dq): the slope between 1 and 2 rad/s and
     the level left at 1 rad/s (exact for F_v q' + F_c sgn q')."""
     fric = getattr(plant, "friction", None)
-    if fric is None:
+    if not callable(fric):  # none, or a user's plant calling a coefficient "friction"
         return np.zeros(m), np.zeros(m)
     f1 = np.asarray(fric(np.ones(m)), dtype=float)
     f2 = np.asarray(fric(2.0 * np.ones(m)), dtype=float)

@@ -21,8 +21,10 @@ from .base import (
     DynamicsModel,
     InPlaceDynamics,
     NamedJoints,
+    NominalCopy,
     Plant,
     PlantBase,
+    PlantReport,
     VariantPlant,
     check_plant,
     plant_checks,
@@ -44,7 +46,8 @@ _LAZY = {
 }
 
 __all__ = ["Plant", "PlantBase", "NamedJoints", "DynamicsModel", "InPlaceDynamics",
-           "VariantPlant", "check_plant", "plant_checks", "rk4_step", "Link", "TwoLinkArm",
+           "VariantPlant", "NominalCopy", "PlantReport", "check_plant", "plant_checks",
+           "rk4_step", "Link", "TwoLinkArm",
            "TwoLinkArmParams", "ArmPreset", "arm", "arms", "check_feasible", "feasibility",
            "register_arm", *_LAZY]
 

@@ -18,12 +18,15 @@ protocol                   members
 :class:`NamedJoints`       ``joint_names`` (tuple of m str)
 :class:`DynamicsModel`     ``n_joints``, ``mass_matrix(q)``, ``bias(q, dq)``: a nominal model
 :class:`InPlaceDynamics`   ``mass_matrix_into(q, M)``, ``bias_into(q, dq, h)`` (no allocation)
+:class:`NominalCopy`       ``nominal_copy(scale)``: a model-based controller's own model
 :class:`VariantPlant`      :class:`Plant` + ``nominal_copy(scale)``, ``changed(payload,
                            friction_scale)``
 =========================  ================================================================
 
 :func:`check_plant` runs the conformance checks that apply to a plant: the
-:class:`Plant` checks always, and the checks of every capability it declares.
+:class:`Plant` checks always, and the checks of every capability it declares; it
+returns a :class:`PlantReport` naming the capabilities the plant lacks (and what needs
+each).
 :func:`plant_checks` lists them by name (one test per check and plant).
 """
 
@@ -31,6 +34,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -124,9 +128,8 @@ class InPlaceDynamics(DynamicsModel, Protocol):
 
 
 @runtime_checkable
-class VariantPlant(Plant, Protocol):
-    """A plant that can build its own variants: a controller's nominal model and the
-    plant after a parameter change (a payload, worn joints)."""
+class NominalCopy(Protocol):
+    """A plant that can give a model-based controller its own nominal model."""
 
     def nominal_copy(self, scale: float = 1.0) -> DynamicsModel:
         """A separate instance for a model-based controller's nominal model.
@@ -137,6 +140,17 @@ class VariantPlant(Plant, Protocol):
             Factor (> 0) on every mass and inertia and on the friction coefficients:
             1 gives an exact model, other values a model mismatch.
         """
+        ...
+
+
+@runtime_checkable
+class VariantPlant(NominalCopy, Plant, Protocol):
+    """A plant that can build its own variants: a controller's nominal model and the
+    plant after a parameter change (a payload, worn joints)."""
+
+    def nominal_copy(self, scale: float = 1.0) -> DynamicsModel:
+        """A separate instance for a model-based controller's nominal model
+        (:meth:`NominalCopy.nominal_copy`)."""
         ...
 
     def changed(self, payload: float = 0.0, friction_scale: float = 1.0) -> Plant:
@@ -151,6 +165,32 @@ class VariantPlant(Plant, Protocol):
             Factor (>= 0) on the viscous and Coulomb friction coefficients.
         """
         ...
+
+
+#: capability -> (protocol, its members as a user writes them, what needs it)
+CAPABILITIES: dict[str, tuple[type, tuple[str, ...], str]] = {
+    "Plant": (Plant, ("n_joints", "tau_max", "forward_dynamics(q, dq, tau)",
+                      "advance(q, dq, tau, h)"), "every command"),
+    "NamedJoints": (NamedJoints, ("joint_names",), "joint names in figures and records "
+                                                   "(joint1.. without it)"),
+    "DynamicsModel": (DynamicsModel, ("mass_matrix(q)", "bias(q, dq)"),
+                      "a nominal model, the feasibility check of a reference, the "
+                      "equivalent-control metrics"),
+    "NominalCopy": (NominalCopy, ("nominal_copy(scale)",),
+                    "the model-based controllers (their own nominal model)"),
+    "VariantPlant": (VariantPlant, ("nominal_copy(scale)",
+                                    "changed(payload, friction_scale)"),
+                     "[change] sections, the suite's payload and friction scenarios, "
+                     "[plant] payload"),
+}
+
+
+def missing_members(plant: Any, capability: str) -> list[str]:
+    """The members of ``capability`` (a key of :data:`CAPABILITIES`) that ``plant``
+    lacks, as a user writes them (``"changed(payload, friction_scale)"``); [] if it has
+    them all."""
+    _, members, _ = CAPABILITIES[capability]
+    return [m for m in members if not hasattr(plant, m.partition("(")[0])]
 
 
 # private: used by the checks only (optional methods of the plants that have them)
@@ -475,8 +515,61 @@ def plant_checks(plant: Any) -> list[tuple[str, Callable[[Any, int], None]]]:
     return [(name, fn) for name, (cap, fn) in _CHECKS.items() if isinstance(plant, cap)]
 
 
-def check_plant(plant: Any, seed: int = 0) -> None:
-    """Conformance check for a plant: every check of :func:`plant_checks`.
+@dataclass(frozen=True)
+class PlantReport:
+    """What :func:`check_plant` found: the checks that ran and passed, the capabilities
+    the plant lacks with their missing members, and (filled by
+    :func:`nsmc.controllers.checks.plant_support`) each controller preset that cannot be
+    built for it, with the reason.
+
+    Attributes
+    ----------
+    plant : str
+        The plant's class name.
+    passed : tuple of str
+        Names of the checks that ran (:func:`plant_checks`); all passed.
+    missing : dict
+        Capability (:data:`CAPABILITIES`) -> the members the plant lacks.
+    controllers : dict
+        Preset name -> None if it can be built for the plant, else the reason.
+    """
+
+    plant: str
+    passed: tuple[str, ...]
+    missing: dict[str, tuple[str, ...]]
+    controllers: dict[str, str | None] = field(default_factory=dict)
+
+    @property
+    def unusable(self) -> dict[str, str]:
+        """Presets that cannot be built for the plant -> why."""
+        return {k: v for k, v in self.controllers.items() if v is not None}
+
+    def lines(self) -> list[str]:
+        """The report as text lines."""
+        out = [f"{self.plant}: checks passed: {', '.join(self.passed)}"]
+        for cap, members in self.missing.items():
+            out.append(f"lacks {cap} ({', '.join(members)}): needed by "
+                       f"{CAPABILITIES[cap][2]}")
+        if self.controllers:
+            ok = [k for k, v in self.controllers.items() if v is None]
+            out.append(f"controllers that build for it ({len(ok)}): {', '.join(ok) or '-'}")
+            out += [f"not usable: {k}: {v}" for k, v in self.unusable.items()]
+        return out
+
+    def __str__(self) -> str:
+        return "\n".join(self.lines())
+
+
+def capability_gaps(plant: Any) -> dict[str, tuple[str, ...]]:
+    """Capability -> the members ``plant`` lacks, for every capability it does not
+    fully have (:data:`CAPABILITIES`)."""
+    gaps = {cap: tuple(missing_members(plant, cap)) for cap in CAPABILITIES}
+    return {k: v for k, v in gaps.items() if v}
+
+
+def check_plant(plant: Any, seed: int = 0) -> PlantReport:
+    """Conformance check for a plant: every check of :func:`plant_checks`, and a report
+    of the capabilities it lacks.
 
     Checks the protocol attributes, output shapes and finiteness, that the plant does
     not modify its inputs, that ``advance`` with h -> 0 keeps the state and agrees with
@@ -484,13 +577,23 @@ def check_plant(plant: Any, seed: int = 0) -> None:
     (joint names; M(q) symmetric positive definite and consistent with the other
     dynamics; nominal copies and changed plants).
 
+    Returns
+    -------
+    PlantReport
+        The checks that passed and the missing capabilities with what needs each
+        (``print(report)`` lists them); :func:`nsmc.controllers.checks.plant_support`
+        adds the controllers that cannot be built for the plant.
+
     Raises
     ------
     AssertionError
         Naming the check that failed, ``[name] reason``.
     """
-    for name, check in plant_checks(plant):
+    checks = plant_checks(plant)
+    for name, check in checks:
         try:
             check(plant, seed)
         except AssertionError as exc:
             raise AssertionError(f"[{name}] {exc}") from exc
+    return PlantReport(plant=type(plant).__name__, passed=tuple(n for n, _ in checks),
+                       missing=capability_gaps(plant))
