@@ -28,6 +28,7 @@ COMMANDS = [
     "nsmc.experiments.any_arm_study",
     "nsmc.experiments.claims_study",
     "nsmc.experiments.suite",
+    "nsmc.experiments.check_plant_command",
     "nsmc.identify.cli",
     "nsmc.deploy.export_cli",
     "nsmc.deploy.robot_sim",

@@ -148,6 +148,11 @@ def _plant(cfg: dict[str, Any], base: Path) -> Any:
     return build(cfg, base)
 
 
+def plant_from_dict(section: dict[str, Any], base: Path | str = ".") -> Any:
+    """The plant of a config's ``[plant]`` table (``base``: the config's folder)."""
+    return _plant(section, Path(base))
+
+
 def register_plant_kind(name: str) -> Callable[[PlantBuilder], PlantBuilder]:
     """Decorator registering ``build(section, base) -> Plant`` as ``[plant] kind = name``.
 
@@ -165,46 +170,6 @@ def no_extra_keys(section: dict[str, Any], where: str, allowed: list[str]) -> No
     """ConfigError naming the first key of ``section`` (after the known ones were
     taken out) as not one of ``allowed``."""
     _no_extra(section, where, allowed)
-
-
-@register_plant_kind("python")
-def _python_plant(cfg: dict[str, Any], base: Path) -> Any:
-    """A user's own plant: python = "myarm.py:VerticalArm" (a file relative to the
-    config's folder, or "package.module:Name"): a class or function called with the
-    section's other keys as keyword arguments, returning a plant."""
-    from ..plants.base import missing_members
-
-    spec = cfg.pop("python", None)
-    if spec is None:
-        raise ConfigError("plant.python", None, "'myarm.py:ClassName', the plant to load")
-    make = load_object(spec, "plant.python", base)
-    if not callable(make):
-        raise ConfigError("plant.python", spec, "a class or function that returns a plant")
-    try:
-        signature = inspect.signature(make)
-    except (TypeError, ValueError):
-        signature = None
-    if signature is not None and not any(
-            p.kind is p.VAR_KEYWORD for p in signature.parameters.values()):
-        names = [n for n, p in signature.parameters.items()
-                 if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
-        _no_extra({k: v for k, v in cfg.items() if k not in names}, "plant",
-                  ["python"] + names)
-    try:
-        plant = make(**cfg)
-    except ConfigError:
-        raise
-    except Exception as exc:  # the user's constructor refused the keys' values
-        text = str(exc).strip().splitlines()
-        raise ConfigError("plant", {"python": spec, **cfg},
-                          f"arguments {spec} accepts ({type(exc).__name__}: "
-                          f"{text[0] if text else ''})") from None
-    missing = missing_members(plant, "Plant")
-    if missing:
-        raise ConfigError("plant.python", spec,
-                          f"a plant: {type(plant).__name__} lacks {', '.join(missing)} "
-                          "(subclass nsmc.plants.PlantBase)")
-    return plant
 
 
 @register_plant_kind("two_link")
@@ -306,6 +271,46 @@ def _mujoco(cfg: dict[str, Any], base: Path) -> Any:
     _no_extra(cfg, "plant", ["xml"])
     with _plant_field("mjcf", "plant.xml"):
         return MujocoPlant.from_xml(str(path))
+
+
+@register_plant_kind("python")
+def _python_plant(cfg: dict[str, Any], base: Path) -> Any:
+    """A user's own plant: python = "myarm.py:VerticalArm" (a file relative to the
+    config's folder, or "package.module:Name"): a class or function called with the
+    section's other keys as keyword arguments, returning a plant."""
+    from ..plants.base import missing_members
+
+    spec = cfg.pop("python", None)
+    if spec is None:
+        raise ConfigError("plant.python", None, "'myarm.py:ClassName', the plant to load")
+    make = load_object(spec, "plant.python", base)
+    if not callable(make):
+        raise ConfigError("plant.python", spec, "a class or function that returns a plant")
+    try:
+        signature = inspect.signature(make)
+    except (TypeError, ValueError):
+        signature = None
+    if signature is not None and not any(
+            p.kind is p.VAR_KEYWORD for p in signature.parameters.values()):
+        names = [n for n, p in signature.parameters.items()
+                 if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        _no_extra({k: v for k, v in cfg.items() if k not in names}, "plant",
+                  ["python"] + names)
+    try:
+        plant = make(**cfg)
+    except ConfigError:
+        raise
+    except Exception as exc:  # the user's constructor refused the keys' values
+        text = str(exc).strip().splitlines()
+        raise ConfigError("plant", {"python": spec, **cfg},
+                          f"arguments {spec} accepts ({type(exc).__name__}: "
+                          f"{text[0] if text else ''})") from None
+    missing = missing_members(plant, "Plant")
+    if missing:
+        raise ConfigError("plant.python", spec,
+                          f"a plant: {type(plant).__name__} lacks {', '.join(missing)} "
+                          "(subclass nsmc.plants.PlantBase)")
+    return plant
 
 
 @contextlib.contextmanager

@@ -483,7 +483,7 @@ def check_variants(plant: Any, seed: int = 0) -> None:
             f"changed(payload=1.0) does not increase M(q) (eigenvalues of the change {eig})"
         h0, h2 = fr0.bias(q, dq), fr2.bias(q, dq)
         _close(h2 - h, h - h0, 1e-9, "changed(friction_scale=2.0): friction not doubled")
-        if isinstance(plant, _Friction):
+        if isinstance(plant, _Friction) and callable(plant.friction):
             f = np.asarray(plant.friction(dq), dtype=float)
             _close(h - h0, f, 1e-9, "changed(friction_scale=0.0) leaves friction in bias")
             if np.any(f != 0):
@@ -595,5 +595,9 @@ def check_plant(plant: Any, seed: int = 0) -> PlantReport:
             check(plant, seed)
         except AssertionError as exc:
             raise AssertionError(f"[{name}] {exc}") from exc
+        except Exception as exc:  # a user's plant raising is a failed check, named
+            text = str(exc).strip().splitlines()
+            raise AssertionError(f"[{name}] raised {type(exc).__name__}: "
+                                 f"{text[0] if text else ''}") from exc
     return PlantReport(plant=type(plant).__name__, passed=tuple(n for n, _ in checks),
                        missing=capability_gaps(plant))

@@ -157,8 +157,21 @@ class SimOptions:
             "levant_lipschitz": self.levant_lipschitz,
             "noise_q": self.noise_q, "noise_dq": self.noise_dq, "noise_seed": self.noise_seed,
             "saturate": self.saturate,
-            "disturbance": None if self.disturbance is None else repr(self.disturbance),
+            "disturbance": None if self.disturbance is None else stable_repr(self.disturbance),
             "change_time": self.change_time,
-            "change_plant": None if self.change_plant is None else repr(self.change_plant),
+            "change_plant": None if self.change_plant is None else stable_repr(
+                self.change_plant),
             "max_position": self.max_position, "max_velocity": self.max_velocity,
         }
+
+
+def stable_repr(obj: Any) -> str:
+    """``repr(obj)``, or, for an object with the default repr (its address: another in
+    every process, which would make a recorded config differ between two runs of the
+    same thing; a user's plant), its class name and attributes."""
+    text = repr(obj)
+    if " at 0x" not in text or not hasattr(obj, "__dict__"):
+        return text
+    fields = ", ".join(f"{k}={v!r}" for k, v in sorted(vars(obj).items())
+                       if not k.startswith("_"))
+    return f"{type(obj).__name__}({fields})"
