@@ -444,6 +444,39 @@ def _scenario(ctx: ArmContext, setup: ScenarioSetup, cell: dict[str, Any], seed:
                     label=cell["controller"])
 
 
+def suite_run(arm: str, scenario: str = "nominal", controller: str = "nsmc_recommended",
+              seed: int = 0, mode: Mode = QUICK, **hyper: Any) -> Scenario:
+    """One run of the suite's grid as a pipeline :class:`~.pipeline.Scenario`: the arm
+    (a registered name or a config file, as ``--arms`` takes them), under the suite
+    scenario, with the controller preset built by its sizing rule (``hyper``: extra
+    hyperparameters), seed ``seed``'s initial error and sensor noise, the run length of
+    ``mode``. ConfigError naming the argument if the scenario or the controller does not
+    apply to the arm."""
+    try:
+        (name, src), = expand_arms([arm]).items()
+        chosen = suite_scenario(scenario)
+    except ConfigError as exc:  # named as this function's arguments, not the flags
+        raise ConfigError({"--arms": "arm"}.get(exc.field, "scenario"), exc.value,
+                          exc.allowed) from None
+    ctx = arm_context(name, mode, src)
+    try:
+        setup = chosen.apply(ctx)
+    except NotApplicable as exc:
+        raise ConfigError("scenario", scenario, f"a scenario that applies to {name} "
+                                                f"({exc})") from None
+    if setup.nominal_scale is not None and preset(controller).needs_model:
+        hyper = {"nominal_scale": setup.nominal_scale, **hyper}
+    Ts = float(setup.options.get("Ts", ctx.Ts))
+    c = build_controller(controller, ctx.plant, Ts, reference=ctx.reference, **hyper)
+    c.reset(seed)
+    config = run_config(ctx, setup, scenario, controller, seed, c, src)
+    return Scenario(name=run_id(config), plant=ctx.plant, controller=c,
+                    reference=ctx.reference, options=_options(ctx, setup, seed),
+                    duration=run_duration(ctx, setup), seed=seed,
+                    initial_error=np.asarray(config["initial_error"], float), config=config,
+                    label=controller)
+
+
 def run_cell(cell: dict[str, Any], mode: Mode, out_dir: str) -> int:
     """Run the seeds of ``cell`` whose files are missing; returns how many ran."""
     load_from_environment()  # in a worker process: the parent's --plugin modules

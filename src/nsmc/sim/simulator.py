@@ -98,7 +98,7 @@ def _uses_builtin_step(controller: Controller) -> bool:
             and cls.nominal_terms is Controller.nominal_terms)
 
 
-def _check_sample_time(controller: Controller, opts: SimOptions) -> None:
+def check_sample_time(controller: Controller, opts: SimOptions) -> None:
     """A controller that integrates or scales by its own Ts must run at the loop's Ts
     (read from its live hyperparameters: what will run)."""
     Ts = controller.get_params().get("Ts")
@@ -188,7 +188,7 @@ def _grid(duration: float, Ts: float, m: int = 2, substeps: int = 1, runs: int =
     return int(round(samples))
 
 
-def _sample_times(t0: float, N: int, Ts: float) -> np.ndarray:
+def sample_times(t0: float, N: int, Ts: float) -> np.ndarray:
     """t_k = (k0 + k) Ts when t0 lies on the sample grid (k0 = t0 / Ts), else t0 + k Ts.
 
     Building times from the integer sample index makes a run resumed at t0 = k0 Ts see
@@ -200,7 +200,7 @@ def _sample_times(t0: float, N: int, Ts: float) -> np.ndarray:
     return t0 + np.arange(N) * Ts
 
 
-def _disturbance_array(opts: SimOptions, t: np.ndarray, m: int) -> np.ndarray:
+def disturbance_array(opts: SimOptions, t: np.ndarray, m: int) -> np.ndarray:
     """d at the start of every substep of every sample t_k: shape (N, substeps, m)."""
     N = t.size
     if opts.disturbance is None:
@@ -212,7 +212,7 @@ def _disturbance_array(opts: SimOptions, t: np.ndarray, m: int) -> np.ndarray:
     return d.reshape(N, opts.substeps, m)
 
 
-def _noise_array(opts: SimOptions, N: int, m: int, skip: int = 0) -> np.ndarray:
+def noise_array(opts: SimOptions, N: int, m: int, skip: int = 0) -> np.ndarray:
     """Sensor noise of samples skip .. skip + N - 1 of the stream seeded by
     ``noise_seed`` (a continued run takes up the stream where its first part stopped)."""
     if opts.noise_q == 0.0 and opts.noise_dq == 0.0:
@@ -226,7 +226,7 @@ def _noise_array(opts: SimOptions, N: int, m: int, skip: int = 0) -> np.ndarray:
     return z
 
 
-def _initial_state(reference: Any, t0: float, q0: Any, dq0: Any, initial_error: Any,
+def initial_state(reference: Any, t0: float, q0: Any, dq0: Any, initial_error: Any,
                    m: int) -> tuple[np.ndarray, np.ndarray]:
     qd0, dqd0, _ = reference.evaluate(np.array([t0]))
     q = qd0[0].copy() if q0 is None else np.asarray(q0, float).copy()
@@ -314,7 +314,7 @@ def simulate(
                           f"{m} (the plant's joint count)")
     if int(reference.n_joints) != m:
         raise ConfigError("reference", reference.to_dict(), f"a {m}-joint reference")
-    _check_sample_time(controller, opts)
+    check_sample_time(controller, opts)
     memory = LoopState.start(m)
     if continue_from is not None:
         memory = continue_from.loop_state
@@ -329,16 +329,16 @@ def simulate(
         x_end = np.asarray(continue_from.x_final, float)
         q0, dq0, initial_error, reset = x_end[:m], x_end[m:], None, False
     N = run_samples(duration, opts, m)
-    t = _sample_times(t0, N, opts.Ts)
+    t = sample_times(t0, N, opts.Ts)
     qd, dqd, ddqd = (np.ascontiguousarray(a) for a in reference.evaluate(t))
-    q_init, dq_init = _initial_state(reference, t0, q0, dq0, initial_error, m)
+    q_init, dq_init = initial_state(reference, t0, q0, dq0, initial_error, m)
     if reset or controller.state_ is None:
         controller.reset(seed)
     k_change = N + 1
     if opts.change_time is not None:
         k_change = int(np.searchsorted(t, opts.change_time - 1e-12))
-    dist = _disturbance_array(opts, t, m)
-    noise = _noise_array(opts, N, m, skip=memory.k)
+    dist = disturbance_array(opts, t, m)
+    noise = noise_array(opts, N, m, skip=memory.k)
 
     use_arm = engine != "python" and _compiled_applies(plant, controller, opts)
     rigid = None if use_arm or engine == "python" else _rigid_models(plant, controller, opts)
@@ -483,7 +483,7 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
             tau_cmd = step(float(t[k]), qm, dqm, qd[k], dqd[k], ddqd[k])
             if not (isinstance(tau_cmd, np.ndarray) and tau_cmd.shape == (m,)
                     and tau_cmd.dtype == np.float64):
-                tau_cmd = _torque_vector(tau_cmd, m)
+                tau_cmd = torque_vector(tau_cmd, m)
         except Exception as exc:  # user code: the run stops here, its samples are kept
             return STATUS_CONTROLLER_ERROR, k, _describe_error(exc)
         actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied)
@@ -514,7 +514,7 @@ def _python_loop(plant, controller, t, qd, dqd, ddqd, dist, noise, opts, k_chang
     return status, n_run, ""
 
 
-def _torque_vector(tau: Any, m: int) -> np.ndarray:
+def torque_vector(tau: Any, m: int) -> np.ndarray:
     """A controller's output as m floats, else TypeError saying what it returned."""
     a = np.asarray(tau, dtype=float)
     if a.shape != (m,):
@@ -594,7 +594,7 @@ def simulate_batch(
                           "one controller class on two-link arm plants, or on plants of "
                           "one joint count that offer rigid_body_model()")
     for c in ctrl_list:
-        _check_sample_time(c, opts)
+        check_sample_time(c, opts)
         if not _uses_builtin_step(c):
             raise ConfigError("batch", type(c).__name__,
                               "registered controllers (a Python step cannot run in the batch)")
@@ -649,10 +649,10 @@ def simulate_batch(
         np.asarray(initial_errors, float), (B, m))
     x = np.concatenate([qd[0] - e0, np.broadcast_to(dqd[0], (B, m))], axis=1).copy()
     # the kernel indexes dist[b] as (N or 1, substeps or 1, m): keep a 4-D array
-    d_one = _disturbance_array(opts, t, m)
+    d_one = disturbance_array(opts, t, m)
     dist = np.ascontiguousarray(np.broadcast_to(d_one, (B,) + d_one.shape))
     if opts.noise_q or opts.noise_dq:
-        noise = np.stack([_noise_array(SimOptions(noise_q=opts.noise_q, noise_dq=opts.noise_dq,
+        noise = np.stack([noise_array(SimOptions(noise_q=opts.noise_q, noise_dq=opts.noise_dq,
                                                   noise_seed=sd), N, m) for sd in seed_list])
     else:
         noise = np.zeros((B, 1, 2 * m))
