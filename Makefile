@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 
-.PHONY: demo test test-all bench bench-compare lint clean
+.PHONY: demo test test-all bench bench-compare lint docs docs-check clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -35,9 +35,18 @@ bench-compare: $(STAMP)  ## this checkout against another: make bench-compare BA
 	@test -n "$(BASE)" || { echo "usage: make bench-compare BASE=<src folder of another checkout>" >&2; exit 2; }
 	$(BIN)/python benchmarks/bench.py --compare-with "$(BASE)" --json results/bench_compare.json
 
+docs: $(STAMP)  ## the documentation site, strict (a warning fails it), into site/
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+# the strict build, a broken link failing it, pages in headless Chromium (screenshots
+# into results/docs_screenshots/), and every tutorial run as written (a few minutes)
+docs-check: $(STAMP)
+	NSMC_SCREENSHOT_DIR=$(CURDIR)/results/docs_screenshots $(BIN)/python -m pytest -q \
+		-p no:xdist --runslow tests/test_docs_site.py tests/test_tutorials.py
+
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
 
 clean:
-	rm -rf $(VENV) .numba_cache .pytest_cache results
+	rm -rf $(VENV) .numba_cache .pytest_cache results site

@@ -3,8 +3,11 @@ site_description: Neuro sliding mode control of robot manipulators (Ertugrul & K
 docs_dir: docs
 site_dir: site
 strict: true
+hooks:
+  - mkdocs_hooks.py
 theme:
   name: material
+  font: false   # system fonts: the site loads nothing from the network
   features:
     - navigation.sections
     - navigation.top
@@ -17,6 +20,8 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions:
+              - mkdocs_hooks.py:SphinxRoles
             docstring_style: numpy
             show_source: false
             show_root_heading: true
@@ -37,3 +42,46 @@ markdown_extensions:
   - pymdownx.highlight
 nav:
   - Home: index.md
+  - Tutorials:
+      - Reproduce the paper: tutorials/reproduce_the_paper.md
+      - NSMC on your own URDF arm: tutorials/your_urdf_arm.md
+      - Compare controllers: tutorials/compare_controllers.md
+      - To C and to a robot: tutorials/to_c_and_a_robot.md
+      - A reinforcement-learning loop: tutorials/reinforcement_learning.md
+  - Guide:
+      - Install: guide/install.md
+      - Your own plant: guide/own_plant.md
+      - Your own controller: guide/own_controller.md
+      - The Gymnasium environment: guide/gym_env.md
+      - Configuration: configuration.md
+      - Standard arms: arms.md
+      - Baselines:
+          - baselines.md
+          - Adaptive SMC: baselines/adaptive_smc.md
+          - Feedback-error learning: baselines/fel.md
+          - RBF-network SMC: baselines/rbf_smc.md
+          - Slotine-Li: baselines/slotine_li.md
+          - Super-twisting: baselines/super_twisting.md
+          - Terminal SMC: baselines/terminal_smc.md
+      - Deployment: deployment.md
+      - Identification: identification.md
+  - Studies:
+      - Reproduction: reproduction.md
+      - Equations: equations.md
+      - Any manipulator: any_manipulator.md
+      - Suite: suite.md
+      - Performance: performance.md
+  - Reference:
+      - Glossary: glossary.md
+      - Architecture: architecture.md
+      - API:
+          - api/index.md
+          - Plants: api/plants.md
+          - Controllers: api/controllers.md
+          - Trajectories: api/trajectories.md
+          - Simulation: api/sim.md
+          - Metrics: api/metrics.md
+          - Figures: api/figures.md
+          - Experiments: api/experiments.md
+          - Deployment: api/deploy.md
+          - Environments: api/envs.md

@@ -130,7 +130,11 @@ class Page:
 
     def open(self, path: Path) -> None:
         """Navigate to a local file and wait for its load event."""
-        self.send("Page.navigate", {"url": Path(path).resolve().as_uri()}, session=True)
+        self.open_url(Path(path).resolve().as_uri())
+
+    def open_url(self, url: str) -> None:
+        """Navigate to ``url`` (a loopback server's page) and wait for its load event."""
+        self.send("Page.navigate", {"url": url}, session=True)
         deadline = time.monotonic() + self.timeout
         while time.monotonic() < deadline:
             try:
@@ -139,7 +143,7 @@ class Page:
                 break
             if ev.get("method") == "Page.loadEventFired":
                 return
-        raise TimeoutError(f"{path} did not load")
+        raise TimeoutError(f"{url} did not load")
 
     def evaluate(self, expression: str) -> Any:
         """The value of a JavaScript expression (JSON-serialisable)."""

@@ -131,6 +131,8 @@ class MujocoPlant:
     joint_names : tuple of str
         The model's joint names; an unnamed joint i is called ``"joint<i+1>"``.
 
+    Notes
+    -----
     Implements :class:`~nsmc.plants.base.Plant`, :class:`~nsmc.plants.base.NamedJoints`,
     :class:`~nsmc.plants.base.DynamicsModel` and :class:`~nsmc.plants.base.VariantPlant`.
     """
