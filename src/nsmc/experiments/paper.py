@@ -505,6 +505,8 @@ def intro_lines(doc: dict[str, Any]) -> list[str]:
     w = doc["window"]["final"]
     wall = doc.get("wall_time_s")
     return [
+        "## Bottom line", "",
+        *(f"- {x}" for x in bottom_line(doc.get("claims", []))), "",
         "## Scenario", "",
         f"- Plant: two-link direct-drive arm (IMI class), p1..p3 = "
         f"{num([sc['plant']['p1'], sc['plant']['p2'], sc['plant']['p3']])} kg m^2, "
@@ -596,6 +598,60 @@ def claim_failure_sentence(c: dict[str, Any]) -> str:
         return (f"{who} is not shown robust to the payload ({reason}): RMS error with "
                 f"payload / nominal = {num(r)} against the twin's {num(r_mf)}.")
     return f"{who} fails {cid}: {claim_numbers(m)}."
+
+
+#: what each NSMC variant is called in the bottom line
+VARIANT_NAMES = {"nsmc": "the faithful form (`nsmc`, the paper as printed)",
+                 "nsmc_recommended": "the recommended form (`nsmc_recommended`)"}
+CLAIM_SHORT = {"C1": "chattering eliminated", "C2": "error below the model-free twin's",
+               "C3": "no plant model", "C4": "NN1 learns U_eq",
+               "C5": "adaptation as Figs. 13-16", "C6": "robust to a payload"}
+
+
+def _short_why(c: dict[str, Any]) -> str:
+    """The measured number behind a failed claim, in a few words."""
+    m, cid = c["measured"], c["id"]
+    if cid in ("C1", "C2"):
+        return f"ratio {num(m['ratio'])}" + (" to the twin" if cid == "C2" else "")
+    if cid == "C4":
+        return f"corr. {num(m['ueq_correlation'])}, rel. error {num(m['ueq_relative_error'])}"
+    if cid == "C5":
+        return (f"slope1 increments outside/inside {num(m['slope1_increment_outside'])} / "
+                f"{num(m['slope1_increment_inside'])}")
+    if cid == "C6":
+        return f"payload/nominal {num(m['ratio'])} vs the twin's {num(m['twin_ratio'])}"
+    return claim_numbers(m)
+
+
+def bottom_line(claims: Sequence[dict[str, Any]], report: str = "report.md") -> list[str]:
+    """Three lines: which claims reproduced (per NSMC variant), which did not and the
+    measured reason, and where the report is."""
+    held: dict[str, list[str]] = {}
+    failed: dict[str, list[str]] = {}
+    missing: dict[str, list[str]] = {}
+    for c in claims:
+        who = str(c.get("controller", "nsmc"))
+        bucket = held if c["holds"] else failed if c["holds"] is False else missing
+        bucket.setdefault(who, []).append(c if bucket is failed else c["id"])
+    order = [v for v in NSMC_VARIANTS if v in held or v in failed or v in missing]
+    if not order:
+        return ["Reproduced: no claim was evaluated (no NSMC variant ran).",
+                "Not reproduced: -.", f"Report: {report}."]
+
+    def name(v: str) -> str:
+        return VARIANT_NAMES.get(v, f"`{v}`")
+
+    ok = "; ".join(f"{name(v)}: {', '.join(held.get(v, [])) or 'none'}" for v in order)
+    bad = "; ".join(
+        f"{name(v)}: " + (", ".join(f"{c['id']} {CLAIM_SHORT.get(c['id'], '')} "
+                                    f"({_short_why(c)})" for c in failed[v]))
+        for v in order if failed.get(v))
+    not_run = sorted({i for v in order for i in missing.get(v, [])})
+    tail = f"; not evaluated: {', '.join(not_run)} (their runs are missing)" if not_run else ""
+    return [f"Reproduced: {ok}.",
+            f"Not reproduced: {bad or 'none'}{tail}.",
+            f"Report: {report} (every controller's metrics, each claim's numbers, the "
+            f"figures); why each reading differs from the paper: docs/reproduction.md."]
 
 
 def caveats(claims: Sequence[dict[str, Any]]) -> list[str]:

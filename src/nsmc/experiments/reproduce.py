@@ -27,6 +27,7 @@ from .paper import (
     QUICK_DURATION,
     ROBUSTNESS_CONTROLLERS,
     PaperScenario,
+    bottom_line,
     controller_names,
 )
 from .pipeline import run_experiment
@@ -107,9 +108,14 @@ def _run(args: argparse.Namespace) -> int:
     doc = reproduce(out, scenario, controllers, progress=not args.no_progress)
     print(f"nsmc reproduce: {len(controllers)} controllers, {scenario.duration:g} s simulated,"
           f" {doc['wall_time_s']:.1f} s wall time; wrote {out}/report.md")
+    print("  claims (C1 chattering eliminated, C2 error below the model-free twin's, C3 no "
+          "plant model, C4 NN1 learns U_eq, C5 adaptation as Figs. 13-16, C6 robust to a "
+          "payload; nsmc: the paper as printed, nsmc_recommended: the recommended form):")
     for c in doc["claims"]:
         verdict = {True: "PASS", False: "FAIL", None: "not evaluated"}[c["holds"]]
         print(f"  {c['id']} {c.get('controller', ''):<17s} {verdict}")
+    for line in bottom_line(doc["claims"], f"{out}/report.md"):
+        print(line)
     return 0
 
 
