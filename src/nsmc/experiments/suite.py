@@ -3,9 +3,11 @@
 The grid is arm x scenario x controller x seed:
 
 * arms: the standard arm registry (:mod:`nsmc.plants.arms`, ``docs/arms.md``), each with
-  its own reference, sample time and torque limits, and optionally a generated
-  population (``population:N[:SEED]``: :func:`nsmc.plants.population`), each of its
-  arms recorded with the spec that regenerates it (:func:`expand_arms`);
+  its own reference, sample time and torque limits, config files (``FILE.toml``: its
+  plant, e.g. a user's own ``[plant] python = ...``, periodic reference and Ts, named
+  by the file's stem), and optionally a generated population (``population:N[:SEED]``:
+  :func:`nsmc.plants.population`), each of its arms recorded with the spec that
+  regenerates it (:func:`expand_arms`);
 * scenarios: the suite-scenario registry (:mod:`.suite_scenarios`);
 * controllers: every registered preset (:func:`nsmc.controllers.registry.presets`),
   each built for the arm by its own sizing rule from the arm's limits and reference

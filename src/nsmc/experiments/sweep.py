@@ -93,9 +93,11 @@ def point_id(config: dict[str, Any]) -> str:
 
 def run_point(config: dict[str, Any], base: str, out_file: str) -> dict[str, Any]:
     """Simulate one point and write its metrics to ``out_file`` (atomically)."""
+    from ..plugins import load_from_environment
     from .config import scenario_from_dict
     from .pipeline import scenario_metrics
 
+    load_from_environment()  # in a worker process: the parent's --plugin modules
     sc = scenario_from_dict(copy.deepcopy(config), base=Path(base))
     t = time.perf_counter()
     r = sc.simulate()
