@@ -627,12 +627,14 @@ def bottom_line(claims: Sequence[dict[str, Any]], report: str = "report.md") -> 
     """Three lines: which claims reproduced (per NSMC variant), which did not and the
     measured reason, and where the report is."""
     held: dict[str, list[str]] = {}
-    failed: dict[str, list[str]] = {}
+    failed: dict[str, list[dict[str, Any]]] = {}
     missing: dict[str, list[str]] = {}
     for c in claims:
         who = str(c.get("controller", "nsmc"))
-        bucket = held if c["holds"] else failed if c["holds"] is False else missing
-        bucket.setdefault(who, []).append(c if bucket is failed else c["id"])
+        if c["holds"] is False:
+            failed.setdefault(who, []).append(c)
+        else:
+            (held if c["holds"] else missing).setdefault(who, []).append(str(c["id"]))
     order = [v for v in NSMC_VARIANTS if v in held or v in failed or v in missing]
     if not order:
         return ["Reproduced: no claim was evaluated (no NSMC variant ran).",
