@@ -45,7 +45,7 @@ docs-check: $(STAMP)
 		-p no:xdist --runslow tests/test_docs_site.py tests/test_tutorials.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks mkdocs_hooks.py
 	$(BIN)/mypy
 
 clean:
