@@ -54,6 +54,7 @@ nav:
       - Your own controller: guide/own_controller.md
       - The Gymnasium environment: guide/gym_env.md
       - Configuration: configuration.md
+      - Preset values on the paper arm: guide/presets.md
       - Standard arms: arms.md
       - Baselines:
           - baselines.md

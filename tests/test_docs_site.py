@@ -76,7 +76,7 @@ def site(tmp_path_factory):
 @pytest.mark.slow
 def test_strict_build_has_every_page(site):
     pages = sorted(p.relative_to(site).as_posix() for p in site.rglob("index.html"))
-    assert len(pages) >= 38, pages
+    assert len(pages) >= 39, pages
     for name in ("tutorials/reproduce_the_paper", "tutorials/your_urdf_arm",
                  "tutorials/compare_controllers", "tutorials/to_c_and_a_robot",
                  "tutorials/reinforcement_learning", "guide/own_plant", "glossary",
