@@ -429,14 +429,58 @@ def _compare(results: dict[str, SimulationResult], signal: str, ylabel: str, tit
 
 
 def fig_compare_errors(results: dict[str, SimulationResult], initial: tuple[float, float],
-                       final: tuple[float, float], linthresh: float = 1e-4) -> Figure:
-    """Position errors of every controller over the first and the final reference cycle,
-    on a symmetric log scale (linear within +-``linthresh`` rad) so that errors of very
-    different sizes can be compared."""
-    windows = [("first cycle", initial), ("final cycle", final)]
-    return _compare(results, "e", "e{j} (rad)", "Position errors, all controllers "
-                    f"(symmetric log scale, linear within +-{linthresh:g} rad)", windows,
-                    linthresh=linthresh)
+                       final: tuple[float, float], linthresh: float = 1e-4,
+                       ncols: int = 5) -> Figure:
+    """Position errors, one small panel per controller (all on one symmetric log scale,
+    linear within +-``linthresh`` rad): the first reference cycle, then after a break the
+    final one, every joint in its own line style; the title gives the final cycle's RMS
+    error per joint. Fifteen controllers drawn over each other are unreadable; side by
+    side on shared axes they compare at a glance."""
+    names = list(results)
+    first = results[names[0]]
+    m, joint_names = first.n_joints, first.joint_names
+    ncols = max(1, min(ncols, len(names)))
+    nrows = -(-len(names) // ncols)
+    fig, axes = _figure(nrows, ncols, figsize=(3.2 * ncols, 2.5 * nrows + 0.9),
+                        squeeze=False, sharex=True, sharey=True)
+    fig.suptitle("Position errors per controller: first cycle | final cycle (symmetric "
+                 f"log scale, linear within +-{linthresh:g} rad)")
+    span0, span1 = initial[1] - initial[0], final[1] - final[0]
+    gap = 0.08 * (span0 + span1)
+    shift = initial[0] + span0 + gap - final[0]  # the final window drawn after the first
+    styles = _joint_styles(m)
+    for n, name in enumerate(names):
+        ax = axes[n // ncols, n % ncols]
+        r = results[name]
+        for j in range(m):
+            for w, dt in ((initial, 0.0), (final, shift)):
+                k = _mask(r.t, w)
+                if k.any():
+                    tt, yy = envelope(r.t[k], r.e[k, j], 1500)
+                    ax.plot(tt + dt, yy, linewidth=0.9, label=_joint_label(joint_names, j)
+                            if w is initial else None, **styles[j])
+        ax.axvspan(initial[1], initial[1] + gap, color="0.85", linewidth=0)
+        k = _mask(r.t, final)
+        rms = np.sqrt(np.mean(r.e[k] ** 2, axis=0)) if k.any() else np.full(m, np.nan)
+        ax.set_title(f"{name}\nfinal RMS " + " / ".join(f"{v:.2g}" for v in rms) + " rad",
+                     fontsize=8.5)
+        ax.set_yscale("symlog", linthresh=linthresh)
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=7.5)
+    for n in range(len(names), nrows * ncols):
+        axes[n // ncols, n % ncols].set_visible(False)
+    ticks = [initial[0], initial[0] + span0 / 2, initial[1],
+             final[0] + shift, final[0] + span1 / 2 + shift, final[1] + shift]
+    labels = [f"{v:g}" for v in (initial[0], initial[0] + span0 / 2, initial[1],
+                                 final[0], final[0] + span1 / 2, final[1])]
+    for ax in axes[-1]:
+        ax.set_xticks(ticks, labels)
+        ax.set_xlabel("time (s)", fontsize=8)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("e (rad)", fontsize=8)
+    h, lab = axes[0, 0].get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncol=max(1, len(lab)), fontsize=8)
+    return fig
 
 
 def fig_compare_control(results: dict[str, SimulationResult], initial: tuple[float, float],
@@ -570,8 +614,9 @@ def _run_gains_slope(ctx: FigureContext) -> Figure | None:
                              "slope (1/s)", ctx.final)
 
 
-@register_figure("compare_errors.png", "Position errors of all controllers over the first "
-                 "and the final reference cycle.", groups=("compare",))
+@register_figure("compare_errors.png", "Position errors over the first and the final "
+                 "reference cycle, one panel per controller on shared axes.",
+                 groups=("compare",))
 def _compare_errors(ctx: FigureContext) -> Figure | None:
     runs = {n: r for n, r in ctx.runs.items() if r.t.size}
     return fig_compare_errors(runs, ctx.initial, ctx.final) if runs else None
