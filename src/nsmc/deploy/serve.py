@@ -59,7 +59,8 @@ from .interface import RobotInterface
 from .packets import COMMAND_CLAMPED, COMMAND_STOP, STATE_BRAKING, STATE_END
 from .realtime import fine_timer_slack, paused_gc
 from .rt_stats import describe_stats, fraction, summary_us
-from .udp_bridge import UdpRobot, parse_address
+from .robot_address import open_robot
+from .udp_bridge import parse_address
 
 ENGINES = ("python", "c")
 DURATION_REACHED = "duration reached"
@@ -139,6 +140,8 @@ class ServeOptions:
         Bound on |q'|, rad/s (None: twice the reference's peak speed plus 1 rad/s).
     connect_timeout : float
         Wall time to wait for the robot's first state, s.
+    mcap : bool
+        Also write the run as MCAP (``runs/<name>.mcap``, :mod:`nsmc.deploy.mcap_log`).
     """
 
     engine: str = "python"
@@ -146,6 +149,7 @@ class ServeOptions:
     position_margin: float = 0.5
     velocity_limit: float | None = None
     connect_timeout: float = 30.0
+    mcap: bool = False
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -215,10 +219,12 @@ class _CStep:
         return self.tau
 
 
-def _envelope(reference: Any, duration: float, Ts: float, options: ServeOptions
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _envelope(reference: Any, duration: float, Ts: float, options: ServeOptions,
+              robot: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q low, q high, |q'| bound) per joint from the reference over the run and at
-    least one of its periods (a run shorter than a period may see only a dwell)."""
+    least one of its periods (a run shorter than a period may see only a dwell),
+    within the robot's own joint limits where it states them (``q_min``, ``q_max``,
+    ``dq_max``)."""
     period = float(getattr(reference, "period", math.inf))
     span = max(duration, period if math.isfinite(period) else 0.0)
     t = np.arange(int(math.ceil(span / Ts)) + 1) * Ts
@@ -227,6 +233,11 @@ def _envelope(reference: Any, duration: float, Ts: float, options: ServeOptions
     high = qd.max(axis=0) + options.position_margin
     vmax = (2.0 * np.abs(dqd).max(axis=0) + 1.0 if options.velocity_limit is None
             else np.full(qd.shape[1], float(options.velocity_limit)))
+    for name, bound, pick in (("q_min", low, np.maximum), ("q_max", high, np.minimum),
+                              ("dq_max", vmax, np.minimum)):
+        limit = getattr(robot, name, None)
+        if limit is not None:
+            bound[:] = pick(bound, np.asarray(limit, float))
     return low, high, vmax
 
 
@@ -242,12 +253,15 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
     m = int(sc.plant.n_joints)
     if int(robot.n_joints) != m:
         raise ConfigError("robot.n_joints", robot.n_joints, f"{m} (the config's plant)")
+    period = getattr(robot, "period", None)
+    if period is not None and not math.isclose(Ts, float(period), rel_tol=1e-9):
+        raise ConfigError("sim.Ts", Ts, f"{float(period):g} s (the robot's period)")
     out = Path(out_dir)
     N = int(round(duration / Ts))
     grid = np.arange(N + 1) * Ts
     qd_tab, dqd_tab, ddqd_tab = (np.ascontiguousarray(a, dtype=float)
                                  for a in sc.reference.evaluate(grid))
-    q_low, q_high, dq_limit = _envelope(sc.reference, duration, Ts, opts)
+    q_low, q_high, dq_limit = _envelope(sc.reference, duration, Ts, opts, robot)
     tau_max = np.asarray(sc.plant.tau_max, float)
     ctrl = (_CStep(sc.controller, sc.seed, out / "c_build") if opts.engine == "c"
             else _PythonStep(sc.controller, sc.seed))
@@ -267,8 +281,9 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
     latency = np.zeros(N, dtype=np.int64)
     compute = np.zeros(N, dtype=np.int64)
     period_ns = int(round(Ts * 1e9))
-    watchdog_s = opts.watchdog_periods * Ts
-    watchdog_ns = opts.watchdog_periods * period_ns
+    # a driver that cannot wait less than its own timeout sets the floor
+    watchdog_s = max(opts.watchdog_periods * Ts, float(getattr(robot, "min_watchdog_s", 0.0)))
+    watchdog_ns = int(round(watchdog_s * 1e9))
     misses = trips = last_sequence = last_arrival = silence_ns = 0
     n = 0
     reason = ""
@@ -288,8 +303,8 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
                 if st is None:
                     trips += 1
                     silence_ns = time.time_ns() - last_arrival
-                    reason = (f"watchdog: no state from the robot for {opts.watchdog_periods} "
-                              f"periods ({watchdog_s * 1e3:g} ms)")
+                    reason = (f"watchdog: no state from the robot for "
+                              f"{watchdog_s / Ts:g} periods ({watchdog_s * 1e3:g} ms)")
                     break
                 t = st.t
                 if n == 0:
@@ -362,17 +377,20 @@ def serve(sc: Scenario, robot: RobotInterface, duration: float, out_dir: str | P
         "deadline_miss_fraction": fraction(misses, n),
         "lost_packets": link["lost_packets"], "bad_packets": link["bad_packets"],
         "bad_by_reason": link["bad_by_reason"], "watchdog_trips": trips,
-        "watchdog_periods": opts.watchdog_periods,
+        "watchdog_periods": watchdog_s / Ts,
         # from the last state's arrival to the watchdog's stop
         "watchdog_silence_ms": silence_ns / 1e6 if trips and last_arrival else None,
         "latency_us": summary_us(latency[:n]), "compute_us": summary_us(compute[:n]),
         "envelope": {"q_low": q_low, "q_high": q_high, "dq_limit": dq_limit},
         "stop_reason": reason,
     }
+    link_stats = getattr(robot, "link_stats", None)
+    if callable(link_stats):  # the driver's own figures (libfranka's success rate, ...)
+        stats["robot"] = link_stats()
     stats = to_jsonable(stats)
     result = _result(sc, ctrl.capabilities, duration, n, rec_t, rec, rec_diag, latency,
                      compute, x_last, reason, opts, stats)
-    files = _write(sc, duration, result, stats, out)
+    files = _write(sc, duration, result, stats, out, opts.mcap)
     return {**stats, "files": [str(p) for p in files]}
 
 
@@ -409,10 +427,14 @@ def _result(sc: Scenario, capabilities: dict[str, bool], duration: float, n: int
 
 
 def _write(sc: Scenario, duration: float, result: SimulationResult, stats: dict[str, Any],
-           out: Path) -> list[Path]:
+           out: Path, mcap: bool = False) -> list[Path]:
     run = dataclasses.replace(sc, duration=duration)
     files = [result.save(out / "runs" / f"{sc.name}.npz"),
              write_json(out / "rt_stats.json", stats)]
+    if mcap:
+        from .mcap_log import write_mcap
+
+        files.append(write_mcap(result, out / "runs" / f"{sc.name}.mcap"))
     experiment = Experiment(
         title=f"{sc.name} on a robot (nsmc serve)",
         describe={**sc.config, "name": sc.name, "duration": duration, "served": True},
@@ -429,8 +451,9 @@ def _write(sc: Scenario, duration: float, result: SimulationResult, stats: dict[
 
 
 DESCRIPTION = """\
-The config's controller at the robot's rate, over UDP (packet format:
-docs/deployment.md).
+The config's controller at the robot's rate: over UDP (--robot HOST:PORT, packet
+format: docs/deployment.md) or on a Franka arm in libfranka's 1 kHz torque loop
+(--robot franka://HOST; pip install nsmc[franka]).
 
 Each state from the robot is answered with the controller's step (--engine python) or
 its exported C step (--engine c) on the measured state and the reference at the
@@ -441,7 +464,8 @@ one outside the envelope (q within the reference's range widened by
 periods without a state; when the robot brakes or ends; on Ctrl-C or SIGTERM.
 Malformed packets are counted and ignored.
 
-Writes runs/NAME.npz (the run in the result format), metrics.json, metrics.csv,
+Writes runs/NAME.npz (the run in the result format; with --mcap also
+runs/NAME.mcap), metrics.json, metrics.csv,
 report.md and rt_stats.json (rate, cycles, deadline misses, lost and bad packets,
 watchdog trips, latency and compute time percentiles), and one line saying why it
 stopped.
@@ -456,7 +480,8 @@ def register(sub: Any) -> None:
                        description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", help="scenario config (TOML): plant, controller, reference")
-    p.add_argument("--robot", required=True, help="the robot's HOST:PORT (UDP)")
+    p.add_argument("--robot", required=True,
+                   help="the robot: HOST:PORT (UDP bridge) or franka://HOST (libfranka)")
     p.add_argument("--engine", choices=ENGINES, default="python",
                    help="the controller's step: Controller.step or the exported C step")
     p.add_argument("--duration", type=float, required=True, help="robot time to run, s")
@@ -471,6 +496,8 @@ def register(sub: Any) -> None:
                    help="envelope: |q'| bound, rad/s (default 2 x peak reference speed + 1)")
     p.add_argument("--connect-timeout", type=float, default=ServeOptions.connect_timeout,
                    help="wall time to wait for the robot, s (default %(default)s)")
+    p.add_argument("--mcap", action="store_true",
+                   help="also write the run as MCAP (runs/NAME.mcap; pip install nsmc[mcap])")
     p.set_defaults(func=_main)
 
 
@@ -481,17 +508,17 @@ def _interrupt(signum: int, frame: Any) -> None:
 def _main(args: argparse.Namespace) -> int:
     from ..experiments.config import load_config
 
-    robot_addr = parse_address("--robot", args.robot)
     bind = parse_address("--bind", args.bind)
     options = ServeOptions(engine=args.engine, watchdog_periods=args.watchdog,
                            position_margin=args.position_margin,
                            velocity_limit=args.velocity_limit,
-                           connect_timeout=args.connect_timeout)
+                           connect_timeout=args.connect_timeout, mcap=args.mcap)
     sc = load_config(args.config)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder")
-    robot = UdpRobot(robot_addr, int(sc.plant.n_joints), bind=bind)
+    robot = open_robot("--robot", args.robot, int(sc.plant.n_joints),
+                       tau_max=getattr(sc.plant, "tau_max", None), bind=bind)
     previous = signal.signal(signal.SIGTERM, _interrupt)  # stop cleanly, keep the log
     try:
         stats = serve(sc, robot, args.duration, out, options)

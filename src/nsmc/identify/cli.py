@@ -2,7 +2,8 @@
 
 ``identify`` runs the identification experiment on the config's plant (simulated,
 under its [sim] sensors), on a robot (``--robot HOST:PORT``: an ``nsmc robot-sim`` or
-any robot behind the UDP bridge), or reads the same quantities off the plant's model
+any robot behind the UDP bridge; ``--robot franka://HOST``: a Franka arm through
+libfranka), or reads the same quantities off the plant's model
 (``--from-model``), prints a per-joint summary and writes the JSON that
 ``[controller] identification = "ident.json"`` and ``build_controller(...,
 identification=)`` read.
@@ -120,9 +121,13 @@ def _identify(args: argparse.Namespace) -> int:
     if args.from_model:
         ident = from_model(plant, ref, Ts, poses=args.poses, options=sc.options)
     elif args.robot:
-        from ..deploy.udp_bridge import UdpRobot, parse_address
+        from ..deploy.robot_address import open_robot
 
-        robot = UdpRobot(parse_address("--robot", args.robot), int(plant.n_joints))
+        robot = open_robot("--robot", args.robot, int(plant.n_joints),
+                           tau_max=getattr(plant, "tau_max", None))
+        period = getattr(robot, "period", None)
+        if period is not None and abs(Ts - float(period)) > 1e-9 * Ts:
+            raise ConfigError("sim.Ts", Ts, f"{float(period):g} s (the robot's period)")
         ident = identify_robot(robot, ref, Ts=Ts, tau_max=plant.tau_max, settings=settings,
                                timeout=args.timeout,
                                joint_names=getattr(plant, "joint_names", ()))
@@ -170,8 +175,9 @@ def register(sub: Any) -> None:
     p.add_argument("config", help="the scenario config (its plant, reference, [sim])")
     p.add_argument("--out", default="ident.json", help="the identification JSON to write "
                    "(default %(default)s)")
-    p.add_argument("--robot", metavar="HOST:PORT", default=None,
-                   help="run the experiment on this robot (UDP bridge, e.g. nsmc robot-sim)")
+    p.add_argument("--robot", metavar="ADDRESS", default=None,
+                   help="run the experiment on this robot: HOST:PORT (UDP bridge, e.g. nsmc "
+                        "robot-sim) or franka://HOST (a Franka arm through libfranka)")
     p.add_argument("--from-model", action="store_true",
                    help="read the quantities off the plant's model instead (exact)")
     p.add_argument("--poses", type=int, default=5, help="poses of the reference to identify "
