@@ -31,6 +31,7 @@ COMMANDS = [
     "nsmc.deploy.export_cli",
     "nsmc.deploy.robot_sim",
     "nsmc.deploy.serve",
+    "nsmc.deploy.mcap_log",
 ]
 
 
