@@ -107,6 +107,14 @@ class FrankaRobot:
         Must be 7.
     tau_max : array (7,), optional
         The clamp the runner will apply, N m: checked against :data:`FR3_TAU_MAX`.
+    start_pose : array (7,), optional
+        If given, :meth:`connect` first moves the arm there (rad) with the robot's own
+        joint-position interface, along a quintic of peak speed ``move_speed``, then
+        waits ``settle`` s, and only then starts torque control.
+    move_speed : float
+        Peak joint speed of that move, rad/s.
+    settle : float
+        Seconds held at the start pose before torque control.
     """
 
     n_joints = 7
@@ -114,7 +122,8 @@ class FrankaRobot:
     min_watchdog_s = LIBFRANKA_TIMEOUT
     joint_names = FR3_JOINT_NAMES
 
-    def __init__(self, host: str, n_joints: int = 7, tau_max: Any = None) -> None:
+    def __init__(self, host: str, n_joints: int = 7, tau_max: Any = None,
+                 start_pose: Any = None, move_speed: float = 0.3, settle: float = 0.3) -> None:
         if int(n_joints) != 7:
             raise ConfigError("plant.n_joints", n_joints, "7 (a Franka arm)")
         if tau_max is not None:
@@ -125,6 +134,18 @@ class FrankaRobot:
                                   f"within the FR3's joint torque limits {list(FR3_TAU_MAX)} "
                                   "N m")
         self.host = host
+        self.start_pose = (None if start_pose is None
+                           else np.broadcast_to(np.asarray(start_pose, float), (7,)).copy())
+        if self.start_pose is not None and not (
+                np.all(self.start_pose >= FR3_Q_MIN) and np.all(self.start_pose <= FR3_Q_MAX)):
+            raise ConfigError("reference start pose", self.start_pose.tolist(),
+                              f"within the FR3's joint limits {list(FR3_Q_MIN)} .. "
+                              f"{list(FR3_Q_MAX)} rad")
+        if not (isinstance(move_speed, int | float) and 0 < move_speed <= 1.0):
+            raise ConfigError("move_speed", move_speed, "a speed in (0, 1] rad/s")
+        self.move_speed = float(move_speed)
+        self.settle = float(settle)
+        self.move_time: float | None = None
         self.state = StateBuffer(7)
         self.counters = LinkCounters()
         self.robot_error = ""
@@ -150,10 +171,16 @@ class FrankaRobot:
         try:
             self._robot = fr.Robot(self.host, fr.RealtimeConfig.kIgnore)
             self.server_version = _server_version(self._robot)
+            if self.start_pose is not None:
+                self._move_to(self.start_pose)
             self._control = self._robot.start_torque_control()
         except fr.NetworkException as exc:
             self.close()
             raise TimeoutError(f"no Franka robot at {self.host} ({exc})") from None
+        except fr.ControlException as exc:  # a reflex during the move to the start
+            self.close()
+            raise TimeoutError(f"the Franka robot at {self.host} stopped its move to the "
+                               f"start pose ({exc})") from None
         except (fr.IncompatibleVersionException if hasattr(fr, "IncompatibleVersionException")
                 else fr.FrankaException) as exc:
             self.close()
@@ -220,10 +247,33 @@ class FrankaRobot:
                  "median": float(np.median(r)), "last": float(r[-1])} if r.size else None)
         return {"driver": f"pylibfranka {getattr(self._fr, '__version__', '?')}",
                 "host": self.host, "server_version": self.server_version,
+                "move_to_start_s": self.move_time,
                 "control_command_success_rate": rate, "states_skipped": self._lost_by_gap,
                 "robot_error": self.robot_error or None}
 
     # --- internals --------------------------------------------------------------------
+    def _move_to(self, goal: np.ndarray) -> None:
+        """A quintic in joint space from the current pose to ``goal`` through the
+        robot's joint-position interface (its own servo), then ``settle`` s held."""
+        fr = self._fr
+        ctl = self._robot.start_joint_position_control(fr.ControllerMode.JointImpedance)
+        s, _ = ctl.readOnce()
+        q0 = np.asarray(s.q, float)
+        span = float(np.abs(goal - q0).max())
+        T = max(1.875 * span / self.move_speed, 0.05)  # quintic peak speed 1.875 span / T
+        t = 0.0
+        while True:
+            s, d = ctl.readOnce()
+            t += float(d.to_sec())
+            x = min(t / T, 1.0)
+            cmd = fr.JointPositions((q0 + (goal - q0) * (10 * x**3 - 15 * x**4 + 6 * x**5))
+                                    .tolist())
+            if t >= T + self.settle:
+                cmd.motion_finished = True
+                ctl.writeOnce(cmd)
+                break
+            ctl.writeOnce(cmd)
+        self.move_time = t
     def _read(self, first: bool) -> StateBuffer | None:
         fr = self._fr
         st = self.state

@@ -15,14 +15,20 @@ ALLOWED = ("HOST:PORT of a robot on the UDP bridge (e.g. 127.0.0.1:5005) or fran
 
 
 def open_robot(field_name: str, text: str, n_joints: int, *, tau_max: Any = None,
-               bind: tuple[str, int] = ("127.0.0.1", 0)) -> RobotInterface:
+               bind: tuple[str, int] = ("127.0.0.1", 0),
+               start_pose: Any = None) -> RobotInterface:
     """The robot at ``text`` (not yet connected); ConfigError naming ``field_name`` for
-    an address of neither form."""
+    an address of neither form. ``start_pose`` (rad): a robot that can move itself
+    there before the run does (a Franka arm; ``--move-to-start``); for the UDP bridge
+    it is an error (its robot starts where its config says)."""
     host = parse_host(field_name, text)
     if host is not None:
         from .franka import FrankaRobot
 
-        return FrankaRobot(host, n_joints, tau_max=tau_max)
+        return FrankaRobot(host, n_joints, tau_max=tau_max, start_pose=start_pose)
+    if start_pose is not None:
+        raise ConfigError("--move-to-start", True, "only with --robot franka://HOST (the "
+                                                   "UDP robot starts at its config's state)")
     try:
         address = parse_address(field_name, text)
     except ConfigError:

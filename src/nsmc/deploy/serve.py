@@ -496,6 +496,9 @@ def register(sub: Any) -> None:
                    help="envelope: |q'| bound, rad/s (default 2 x peak reference speed + 1)")
     p.add_argument("--connect-timeout", type=float, default=ServeOptions.connect_timeout,
                    help="wall time to wait for the robot, s (default %(default)s)")
+    p.add_argument("--move-to-start", action="store_true",
+                   help="franka://: first move the arm to the reference's start pose with "
+                        "the robot's own joint-position interface (0.3 rad/s peak)")
     p.add_argument("--mcap", action="store_true",
                    help="also write the run as MCAP (runs/NAME.mcap; pip install nsmc[mcap])")
     p.set_defaults(func=_main)
@@ -517,8 +520,11 @@ def _main(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a folder")
+    start = None
+    if args.move_to_start:
+        start = np.asarray(sc.reference.evaluate(np.zeros(1))[0], float)[0]
     robot = open_robot("--robot", args.robot, int(sc.plant.n_joints),
-                       tau_max=getattr(sc.plant, "tau_max", None), bind=bind)
+                       tau_max=getattr(sc.plant, "tau_max", None), bind=bind, start_pose=start)
     previous = signal.signal(signal.SIGTERM, _interrupt)  # stop cleanly, keep the log
     try:
         stats = serve(sc, robot, args.duration, out, options)

@@ -123,8 +123,10 @@ def _identify(args: argparse.Namespace) -> int:
     elif args.robot:
         from ..deploy.robot_address import open_robot
 
+        start = (np.asarray(ref.evaluate(np.zeros(1))[0], float)[0] if args.move_to_start
+                 else None)
         robot = open_robot("--robot", args.robot, int(plant.n_joints),
-                           tau_max=getattr(plant, "tau_max", None))
+                           tau_max=getattr(plant, "tau_max", None), start_pose=start)
         period = getattr(robot, "period", None)
         if period is not None and abs(Ts - float(period)) > 1e-9 * Ts:
             raise ConfigError("sim.Ts", Ts, f"{float(period):g} s (the robot's period)")
@@ -178,6 +180,9 @@ def register(sub: Any) -> None:
     p.add_argument("--robot", metavar="ADDRESS", default=None,
                    help="run the experiment on this robot: HOST:PORT (UDP bridge, e.g. nsmc "
                         "robot-sim) or franka://HOST (a Franka arm through libfranka)")
+    p.add_argument("--move-to-start", action="store_true",
+                   help="with --robot franka://HOST: first move the arm to the reference's "
+                        "start pose (the robot's joint-position interface, 0.3 rad/s peak)")
     p.add_argument("--from-model", action="store_true",
                    help="read the quantities off the plant's model instead (exact)")
     p.add_argument("--poses", type=int, default=5, help="poses of the reference to identify "
