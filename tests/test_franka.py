@@ -287,10 +287,10 @@ def test_serve_killed_the_simulated_robot_holds_its_pose(tmp_path):
     serve = None
     try:
         cfg = _config(tmp_path, duration=20.0)
-        serve = subprocess.Popen([sys.executable, "-m", "nsmc.cli", "serve", str(cfg), "--robot",
-                                  f"franka://{host}", "--duration", "20", "--out",
-                                  str(tmp_path / "serve"), "--move-to-start"], stdout=subprocess.PIPE,
-                                 stderr=subprocess.PIPE, text=True)
+        argv = ["serve", str(cfg), "--robot", f"franka://{host}", "--duration", "20", "--out",
+                str(tmp_path / "serve"), "--move-to-start"]
+        serve = subprocess.Popen([sys.executable, "-m", "nsmc.cli", *argv],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         assert _wait_line(proc, "Motion started", 3 * WAIT) is not None
         _drain(proc)
         time.sleep(0.8)  # mid-move: the quintic runs from 0 to 1 s

@@ -181,8 +181,7 @@ class FrankaRobot:
             self.close()
             raise TimeoutError(f"the Franka robot at {self.host} stopped its move to the "
                                f"start pose ({exc})") from None
-        except (fr.IncompatibleVersionException if hasattr(fr, "IncompatibleVersionException")
-                else fr.FrankaException) as exc:
+        except fr.FrankaException as exc:  # e.g. a server version libfranka does not speak
             self.close()
             raise TimeoutError(f"the Franka robot at {self.host} refused libfranka "
                                f"{getattr(fr, '__version__', '?')} ({exc})") from None
@@ -337,7 +336,7 @@ def _franky_sim_assets() -> Path:
             raise
         raise ConfigError("franky_sim", "not installed",
                           "pip install nsmc[franka] (franky-sim)") from None
-    return Path(mod.__file__).parent / "assets"
+    return Path(str(mod.__file__)).parent / "assets"
 
 
 def write_sim_model(path: str | Path) -> Path:

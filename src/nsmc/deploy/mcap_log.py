@@ -168,12 +168,13 @@ def read_mcap(path: str | Path) -> dict[str, Any]:
         metadata = {md.name: dict(md.metadata)
                     for md in reader_mod.make_reader(stream).iter_metadata()}
     topics: dict[str, Any] = {}
-    for topic, fields in rows.items():
-        out: dict[str, Any] = {"t": np.asarray(fields.pop("t"), float), "name": names[topic]}
+    for topic_name, fields in rows.items():
+        out: dict[str, Any] = {"t": np.asarray(fields.pop("t"), float),
+                               "name": names[topic_name]}
         for field, values in fields.items():
             out[field] = np.array([[np.nan if v is None else v for v in row] for row in values],
                                   dtype=float)
-        topics[topic] = out
+        topics[topic_name] = out
     return {"topics": topics, "metadata": metadata}
 
 

@@ -58,8 +58,8 @@ from ..sim.simulator import joint_names
 from .interface import RobotInterface
 from .packets import COMMAND_CLAMPED, COMMAND_STOP, STATE_BRAKING, STATE_END
 from .realtime import fine_timer_slack, paused_gc
-from .rt_stats import describe_stats, fraction, summary_us
 from .robot_address import open_robot
+from .rt_stats import describe_stats, fraction, summary_us
 from .udp_bridge import parse_address
 
 ENGINES = ("python", "c")
