@@ -32,6 +32,7 @@ COMMANDS = [
     "nsmc.deploy.robot_sim",
     "nsmc.deploy.serve",
     "nsmc.deploy.mcap_log",
+    "nsmc.deploy.franka",
 ]
 
 
