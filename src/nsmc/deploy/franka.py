@@ -121,6 +121,8 @@ class FrankaRobot:
     period = PERIOD
     min_watchdog_s = LIBFRANKA_TIMEOUT
     joint_names = FR3_JOINT_NAMES
+    # the runner's envelope stays inside the robot's own joint limits
+    q_min, q_max, dq_max = FR3_Q_MIN, FR3_Q_MAX, FR3_DQ_MAX
 
     def __init__(self, host: str, n_joints: int = 7, tau_max: Any = None,
                  start_pose: Any = None, move_speed: float = 0.3, settle: float = 0.3) -> None:

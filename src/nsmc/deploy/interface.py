@@ -1,10 +1,17 @@
 """What the fixed-rate runner needs of a robot: :class:`RobotInterface`.
 
 ``nsmc serve`` talks to a robot only through these four calls, so a different
-transport or a vendor's driver plugs in by implementing them; the one implementation
-shipped and tested here is the UDP bridge to ``nsmc robot-sim``
-(:class:`nsmc.deploy.udp_bridge.UdpRobot`). No real robot has been tested with this
-package.
+transport or a vendor's driver plugs in by implementing them. Two are shipped: the UDP
+bridge to ``nsmc robot-sim`` (:class:`nsmc.deploy.udp_bridge.UdpRobot`) and a Franka
+arm through libfranka (:class:`nsmc.deploy.franka.FrankaRobot`, tested against
+franky-sim, a simulator speaking libfranka's protocol). No real robot has been tested
+with this package.
+
+Optional attributes the runner reads where a driver has them: ``period`` (s; the
+config's Ts must equal it), ``min_watchdog_s`` (the shortest silence the driver can
+detect), ``q_min``/``q_max``/``dq_max`` (joint limits that tighten the envelope) and
+``link_stats()`` (the driver's own figures, written to ``rt_stats.json`` as
+``robot``).
 
 Sketch of a driver (a vendor library whose callback gives the robot state each
 period and takes a torque back; names are placeholders)::
