@@ -20,7 +20,8 @@ error, and the torque clamp is applied to ``tau_J_d``, inside the joint torque l
 that the robot checks on the sum.
 
 **Timing.** Each state's robot time (libfranka's ``RobotState.time``, 1 ms steps) is
-the sample time; a step of more than 1 ms means states the robot sent and this side
+the sample time, and its arrival is when ``readOnce`` returned (libfranka gives no
+kernel timestamp, so time a state waited in the socket is not in the latency); a step of more than 1 ms means states the robot sent and this side
 did not read in time (counted as lost). The robot's own figure for the command link,
 ``control_command_success_rate`` (the share of the last 100 commands that reached it
 in time), is recorded every cycle and summarised in ``rt_stats.json``.
@@ -54,7 +55,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..io import atomic_write_text
-from .packets import COMMAND_STOP, STATE_BRAKING, STATE_END, StateBuffer
+from .packets import COMMAND_STOP, STATE_BRAKING, StateBuffer
 from .udp_bridge import LinkCounters
 
 SCHEME = "franka://"
@@ -283,7 +284,7 @@ class FrankaRobot:
         if self._finished:  # after a reflex: one state saying so, then silence
             if st.flags & STATE_BRAKING:
                 return None
-            st.flags = STATE_BRAKING | STATE_END
+            st.flags = STATE_BRAKING
             st.arrival_ns = time.time_ns()
             return st
         try:
@@ -291,7 +292,7 @@ class FrankaRobot:
         except fr.ControlException as exc:
             self.robot_error = str(exc)
             self._finished = True
-            st.flags = STATE_BRAKING | STATE_END
+            st.flags = STATE_BRAKING
             st.arrival_ns = time.time_ns()
             return st
         except fr.NetworkException as exc:
