@@ -21,8 +21,9 @@ that the robot checks on the sum.
 
 **Timing.** Each state's robot time (libfranka's ``RobotState.time``, 1 ms steps) is
 the sample time, and its arrival is when ``readOnce`` returned (libfranka gives no
-kernel timestamp, so time a state waited in the socket is not in the latency); a step of more than 1 ms means states the robot sent and this side
-did not read in time (counted as lost). The robot's own figure for the command link,
+kernel timestamp, so time a state waited in the socket is not in the latency); a step
+of more than 1 ms means states the robot sent and this side did not read in time
+(counted as lost). The robot's own figure for the command link,
 ``control_command_success_rate`` (the share of the last 100 commands that reached it
 in time), is recorded every cycle and summarised in ``rt_stats.json``.
 
