@@ -461,7 +461,8 @@ robot's time, clamped to the plant's torque limits. It stops, sending zero torqu
 the STOP flag, when --duration s of robot time have passed; on a non-finite state or
 one outside the envelope (q within the reference's range widened by
 --position-margin, |q'| <= --velocity-limit); on a non-finite torque; after --watchdog
-periods without a state; when the robot brakes or ends; on Ctrl-C or SIGTERM.
+periods without a state (on a Franka arm at least libfranka's 1 s receive timeout);
+when the robot brakes (a Franka reflex) or ends; on Ctrl-C or SIGTERM.
 Malformed packets are counted and ignored.
 
 Writes runs/NAME.npz (the run in the result format; with --mcap also
