@@ -13,8 +13,9 @@ Contract checked here:
   success rate, the run, and (``--mcap``) an MCAP file whose arrays equal the run's;
   afterwards the robot is idle with no error (the torque motion was ended);
 * bad addresses and a robot that is not there: one line, exit 2 / exit 1;
-* (slow) the simulator killed mid-run: serve stops on libfranka's receive timeout
-  within 3 s, one line, log kept; serve killed: the simulator's robot holds its pose.
+* (slow) ``--engine c`` tracks as well; the simulator killed mid-run: serve stops on
+  libfranka's receive timeout within 3 s, one line, log kept; serve killed: the
+  simulator's robot holds its pose.
 
 The machine may be loaded, so assertions are about behaviour (counts, flags, order of
 events, tracking), not about how fast anything ran; the fault tests print their stop
@@ -317,3 +318,22 @@ def test_serve_killed_the_simulated_robot_holds_its_pose(tmp_path):
             serve.kill()
         proc.kill()
         proc.wait()
+
+
+@pytest.mark.slow
+def test_c_engine_serves_the_franka_simulator(franka_sim, tmp_path, capsys):
+    import shutil
+
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler (cc)")
+    cfg = _config(tmp_path)
+    out = tmp_path / "serve_c"
+    code = main(["serve", str(cfg), "--robot", f"franka://{franka_sim}", "--duration", "2",
+                 "--out", str(out), "--engine", "c", "--move-to-start"])
+    line = capsys.readouterr().out.strip().splitlines()
+    assert code == 0 and "duration reached" in line[-1], line
+    stats = json.loads((out / "rt_stats.json").read_text())
+    assert stats["engine"] == "c" and stats["robot"]["robot_error"] is None
+    served = SimulationResult.load(out / "runs" / "fr3.npz")
+    simulated = load_config(cfg).simulate()
+    assert np.all(_rms(served, (1.0, 2.0)) <= 2.0 * _rms(simulated, (1.0, 2.0)) + 1e-4)
