@@ -38,6 +38,10 @@ discontinuity, the command link) ends libfranka's torque mode with a
 ``ControlException``; the next state then carries ``STATE_BRAKING`` and the error
 text is kept in :attr:`FrankaRobot.robot_error` and the stats.
 
+Allocation: the binding takes and returns Python lists (``Torques.tau_J``,
+``RobotState.q``), so each cycle allocates a few small lists there; everything this
+side keeps per cycle is preallocated.
+
 Limits and joint names: the binding exposes neither, so they are the FR3's published
 values (:data:`FR3_JOINT_NAMES`, :data:`FR3_TAU_MAX`, :data:`FR3_Q_MIN`, ...); a
 config whose ``tau_max`` exceeds :data:`FR3_TAU_MAX` is refused.
@@ -153,7 +157,6 @@ class FrankaRobot:
         self.state = StateBuffer(7)
         self.counters = LinkCounters()
         self.robot_error = ""
-        self.server_version: int | None = None
         self._fr = _pylibfranka()
         self._robot: Any = None
         self._control: Any = None
@@ -163,7 +166,9 @@ class FrankaRobot:
         self._t0 = 0.0
         self._k0 = 0
         self._k_last: int | None = None
-        self._rates: list[float] = []
+        # the success rate of every cycle, in a buffer doubled when full (rarely)
+        self._rates = np.empty(1 << 16)
+        self._n_rates = 0
         self._lost_by_gap = 0
 
     # --- RobotInterface ---------------------------------------------------------------
@@ -174,7 +179,6 @@ class FrankaRobot:
         fr = self._fr
         try:
             self._robot = fr.Robot(self.host, fr.RealtimeConfig.kIgnore)
-            self.server_version = _server_version(self._robot)
             if self.start_pose is not None:
                 self._move_to(self.start_pose)
             self._control = self._robot.start_torque_control()
@@ -244,12 +248,12 @@ class FrankaRobot:
     # --- what the stats report --------------------------------------------------------
     def link_stats(self) -> dict[str, Any]:
         """libfranka's figures: the command success rate over the run (min, p1, median,
-        last), states skipped (robot-time gaps), the server version, the robot error."""
-        r = np.asarray(self._rates, float)
+        last), states skipped (robot-time gaps), the robot error."""
+        r = self._rates[:self._n_rates]
         rate = ({"min": float(r.min()), "p1": float(np.percentile(r, 1)),
                  "median": float(np.median(r)), "last": float(r[-1])} if r.size else None)
         return {"driver": f"pylibfranka {getattr(self._fr, '__version__', '?')}",
-                "host": self.host, "server_version": self.server_version,
+                "host": self.host,
                 "move_to_start_s": self.move_time,
                 "control_command_success_rate": rate, "states_skipped": self._lost_by_gap,
                 "robot_error": self.robot_error or None}
@@ -315,20 +319,15 @@ class FrankaRobot:
         st.t = t - self._t0
         st.sequence = (k - self._k0) & 0xFFFFFFFF
         st.flags = 0
-        self._rates.append(float(s.control_command_success_rate))
+        if self._n_rates == self._rates.size:
+            self._rates = np.concatenate([self._rates, np.empty(self._rates.size)])
+        self._rates[self._n_rates] = s.control_command_success_rate
+        self._n_rates += 1
         if s.current_errors:
             self.robot_error = str(s.current_errors)
             st.flags = STATE_BRAKING
         self.counters.received += 1
         return st
-
-
-def _server_version(robot: Any) -> int | None:
-    get = getattr(robot, "server_version", None)
-    try:
-        return int(get()) if callable(get) else None
-    except Exception:  # noqa: BLE001 - informational only
-        return None
 
 
 # --- the simulator's model ----------------------------------------------------------------
