@@ -50,7 +50,6 @@ config whose ``tau_max`` exceeds :data:`FR3_TAU_MAX` is refused.
 from __future__ import annotations
 
 import importlib
-import math
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -403,13 +402,6 @@ def gravity_residual(q: Any) -> np.ndarray:
     pd = pm.createData()
     g_pin = np.asarray(pin.computeGeneralizedGravity(pm, pd, np.asarray(q, float)))
     return g_mj - g_pin
-
-
-def check_rate(Ts: float) -> None:
-    """ConfigError unless ``Ts`` is libfranka's 1 ms period."""
-    if not math.isclose(float(Ts), PERIOD, rel_tol=1e-9):
-        raise ConfigError("sim.Ts", Ts, f"{PERIOD:g} s (libfranka's torque loop runs at "
-                                        "1 kHz)")
 
 
 def register(sub: Any) -> None:
