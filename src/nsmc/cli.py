@@ -33,6 +33,8 @@ COMMANDS = [
     "nsmc.deploy.export_cli",
     "nsmc.deploy.robot_sim",
     "nsmc.deploy.serve",
+    "nsmc.deploy.mcap_log",
+    "nsmc.deploy.franka",
 ]
 
 
