@@ -33,3 +33,9 @@ def test_one_panel_per_controller_with_its_final_rms():
         assert starts[0] == 0.0 and starts[-1] > 0.4
         assert ax.get_yscale() == "symlog"
     assert shown[0].get_ylim() == shown[-1].get_ylim()
+    # saving tidies every axis but keeps the broken time axis's own ticks
+    from nsmc.plots import _tidy_all
+
+    _tidy_all(fig)
+    labels = [t.get_text() for t in shown[-1].get_xticklabels()]
+    assert labels == ["0", "0.2", "0.4", "0.6", "0.8", "1"]

@@ -26,7 +26,7 @@ from typing import Any
 import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import MaxNLocator, ScalarFormatter
 
 from .figures import FigureContext, register_figure
 from .io import atomic_path
@@ -47,14 +47,15 @@ def _figure(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (8, 5
 
 def _tidy(ax: Any, n_ticks: int = 7) -> None:
     """Readable ticks: at most ``n_ticks``, no offset, powers of ten factored out of
-    small or large numbers."""
-    for axis in (ax.xaxis, ax.yaxis):
-        if axis.get_scale() == "linear":
-            axis.set_major_locator(MaxNLocator(n_ticks, steps=[1, 2, 2.5, 5, 10]))
-    for name in ("x", "y"):
-        if getattr(ax, f"get_{name}scale")() == "linear":
-            ax.ticklabel_format(axis=name, style="sci", scilimits=(-2, 4), useOffset=False,
-                                useMathText=False)
+    small or large numbers. An axis with ticks of its own (labels set by the figure)
+    is left as it is."""
+    for name, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+        if axis.get_scale() != "linear" or not isinstance(axis.get_major_formatter(),
+                                                          ScalarFormatter):
+            continue
+        axis.set_major_locator(MaxNLocator(n_ticks, steps=[1, 2, 2.5, 5, 10]))
+        ax.ticklabel_format(axis=name, style="sci", scilimits=(-2, 4), useOffset=False,
+                            useMathText=False)
 
 
 def _tidy_all(fig: Figure) -> Figure:
