@@ -1,16 +1,33 @@
-"""Fingerprints of every result the package produces, to check a refactor is exact.
+"""Fingerprints of the results the package produces, to check that a refactor is exact.
 
-Runs the full reproduction (every controller, with the payload runs), the example
-configs, the example sweep and a compiled batch, and writes one SHA-256 per saved
-array (``runs/*.npz``), per metric list (``metrics.json``) and per sweep point, to a
-JSON file. Two such files, from two revisions, are compared with ``--compare``::
+One SHA-256 (first 20 hex digits) per saved array and one exact ``repr`` per number of
+the written metrics, over
 
-    python benchmarks/result_hashes.py --out /tmp/new.json
-    python benchmarks/result_hashes.py --compare /tmp/old.json /tmp/new.json
+* ``reproduce``: ``nsmc reproduce --quick`` (every default controller, the payload
+  runs): every array of ``runs/*.npz`` and every number of ``metrics.json``;
+* ``examples``: every config in ``examples/``: ``nsmc run`` for a scenario,
+  ``nsmc sweep`` (synchronous) for a config with a ``[sweep]`` table: the runs' arrays,
+  or every number of each sweep point;
+* ``suite``: ``nsmc suite --quick`` on the analytic arms (:data:`SUITE_ARMS`: every
+  registered controller preset under every registered fault scenario): the runs' arrays
+  and every number of ``suite.json``;
+* ``batch``: a compiled :func:`nsmc.sim.simulate_batch` of NSMC forms over payloads,
+  with a mid-run change: every output array.
 
-Only the nsmc command line and :func:`nsmc.sim.simulate_batch` are used, so the same
-script fingerprints an older revision (run it with that revision's ``src`` first on
-``PYTHONPATH``). Wall times are excluded; metadata strings are not fingerprinted.
+Wall times are left out, metadata strings are not fingerprinted. Only the command line
+and public functions are used, so the same script fingerprints another revision: put
+that revision's ``src`` first on ``PYTHONPATH`` (and give it its own
+``NUMBA_CACHE_DIR``)::
+
+    PYTHONPATH=/old/src NUMBA_CACHE_DIR=/tmp/old_cache \\
+        python benchmarks/result_hashes.py --out old.json
+    python benchmarks/result_hashes.py --out new.json --keep results/hashes_new
+    python benchmarks/result_hashes.py --compare old.json new.json
+
+Without ``--out`` the fingerprints are printed (JSON). ``--parts`` picks some of
+``reproduce,examples,suite,batch``; ``--keep DIR`` keeps the written outputs (e.g. to
+run another check on ``DIR/reproduce/metrics.json``). ``--compare`` exits 1 if any
+fingerprint differs or is missing from the new file.
 """
 
 from __future__ import annotations
@@ -18,26 +35,37 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import tempfile
+import time
+import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLES = ("dd_arm", "ur5", "panda")
-WALL_KEYS = ("wall_time_s", "wall_s", "realtime_factor", "simulated_s")
+PARTS = ("reproduce", "examples", "suite", "batch")
+#: the suite's arms here: the analytic ones (the Pinocchio arms cost ~30x more per
+#: simulated second, and the examples already run the rigid-body loop on them)
+SUITE_ARMS = ("paper", "slotine_li", "pelican", "lewis")
+WALL_KEYS = ("wall_time_s", "wall_s", "realtime_factor", "simulated_s", "n_run_now",
+             "created", "elapsed_s")
+#: keys of a fingerprint file that describe it rather than a result
+META = "__meta__"
 
 
-def _sha(a: np.ndarray) -> str:
+def array_digest(a: np.ndarray) -> str:
+    """SHA-256 of an array's dtype, shape and bytes (first 20 hex digits)."""
     a = np.ascontiguousarray(a)
-    return hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()
-                          ).hexdigest()[:20]
+    text = str(a.dtype).encode() + str(a.shape).encode()
+    return hashlib.sha256(text + a.tobytes()).hexdigest()[:20]
 
 
 def _nsmc(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "nsmc.cli", *args], check=True,
+    subprocess.run([sys.executable, "-m", "nsmc.cli", *args, "--no-progress"], check=True,
                    stdout=subprocess.DEVNULL)
 
 
@@ -46,7 +74,7 @@ def _runs(folder: Path, prefix: str, out: dict[str, str]) -> None:
         with np.load(f, allow_pickle=False) as z:
             for k in z.files:
                 if k != "__meta__":
-                    out[f"{prefix}/{f.stem}/{k}"] = _sha(z[k])
+                    out[f"{prefix}/{f.stem}/{k}"] = array_digest(z[k])
 
 
 def _numbers(doc: object, prefix: str, out: dict[str, str]) -> None:
@@ -55,9 +83,9 @@ def _numbers(doc: object, prefix: str, out: dict[str, str]) -> None:
         for k, v in doc.items():
             if k not in WALL_KEYS:
                 _numbers(v, f"{prefix}.{k}", out)
-    elif isinstance(doc, list) and doc and all(isinstance(x, int | float | type(None))
-                                               for x in doc):
-        out[prefix] = repr([x for x in doc])
+    elif isinstance(doc, list) and doc and all(
+            isinstance(x, int | float | type(None)) and not isinstance(x, bool) for x in doc):
+        out[prefix] = repr(list(doc))
     elif isinstance(doc, list):
         for i, v in enumerate(doc):
             _numbers(v, f"{prefix}[{i}]", out)
@@ -65,75 +93,117 @@ def _numbers(doc: object, prefix: str, out: dict[str, str]) -> None:
         out[prefix] = repr(doc)
 
 
-def _batch(out: dict[str, str]) -> None:
+def reproduce(work: Path, out: dict[str, str]) -> None:
+    d = work / "reproduce"
+    _nsmc("reproduce", "--quick", "--out", str(d))
+    _runs(d, "reproduce", out)
+    _numbers(json.loads((d / "metrics.json").read_text())["controllers"],
+             "reproduce.metrics", out)
+
+
+def examples(work: Path, out: dict[str, str]) -> None:
+    for cfg in sorted((ROOT / "examples").glob("*.toml")):
+        d = work / "examples" / cfg.stem
+        if "sweep" in tomllib.loads(cfg.read_text()):
+            _nsmc("sweep", str(cfg), "--out", str(d), "--scheduler", "synchronous")
+            for p in sorted((d / "points").glob("*.json")):
+                doc = json.loads(p.read_text())
+                # a point by its values, not its file name (a hash of the full config)
+                point = json.dumps(doc.get("point", doc["config"].get("sweep")),
+                                   sort_keys=True)
+                key = hashlib.sha256(point.encode()).hexdigest()[:8]
+                _numbers({k: v for k, v in doc.items() if k != "config"},
+                         f"sweep_{cfg.stem}[{key}]", out)
+        else:
+            _nsmc("run", str(cfg), "--out", str(d))
+            _runs(d, f"run_{cfg.stem}", out)
+
+
+def suite(work: Path, out: dict[str, str]) -> None:
+    d = work / "suite"
+    _nsmc("suite", "--quick", "--arms", ",".join(SUITE_ARMS), "--scheduler", "synchronous",
+          "--out", str(d))
+    _runs(d, "suite", out)
+    doc = json.loads((d / "suite.json").read_text())
+    _numbers(doc, "suite.json", out)
+
+
+def batch(work: Path, out: dict[str, str]) -> None:
     from nsmc.controllers import NSMC
     from nsmc.plants import TwoLinkArm
     from nsmc.sim import SimOptions, simulate_batch
     from nsmc.trajectories import paper_reference
 
     arm = TwoLinkArm.paper()
-    plants = [arm, arm.with_payload(1.0), arm.with_payload(2.0)]
-    ctrls = [NSMC.recommended(), NSMC.recommended(mu=0.1), NSMC.paper()]
+    plants = [arm, arm.with_payload(1.0), arm.with_payload(2.0), arm.with_payload(0.5)]
+    ctrls = [NSMC.recommended(), NSMC.recommended(mu=0.1), NSMC.paper(),
+             NSMC.paper(nn2_increments="rate", integral="trapezoid", nn1_step="normalised",
+                        nn1_leak=0.01, nn1_leak_rule="e", nn1_dead_zone=0.01,
+                        nn1_weight_max=5.0, gain_backoff=0.5)]
     b = simulate_batch(plants, ctrls, paper_reference(), 8.0,
                        options=SimOptions(change_time=4.0, change_plant=arm.with_payload(0.5)),
-                       initial_errors=[0.1, 0.1], seeds=[0, 1, 2])
+                       initial_errors=[0.1, 0.1], seeds=[0, 1, 2, 3])
     for k in ("q", "dq", "u", "u_cmd", "q_meas", "dq_meas", "sse", "count", "x_final"):
         v = b[k] if isinstance(b, dict) else getattr(b, k)
-        out[f"batch/{k}"] = _sha(np.asarray(v))
+        out[f"batch/{k}"] = array_digest(np.asarray(v))
 
 
-def fingerprint() -> dict[str, str]:
+STEPS: dict[str, Callable[[Path, dict[str, str]], None]] = {
+    "reproduce": reproduce, "examples": examples, "suite": suite, "batch": batch}
+
+
+def fingerprint(parts: tuple[str, ...], keep: Path | None = None) -> dict[str, str]:
+    import nsmc
+
     out: dict[str, str] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        d = Path(tmp)
-        _nsmc("reproduce", "--out", str(d / "paper"), "--no-progress")
-        _runs(d / "paper", "reproduce", out)
-        _numbers(json.loads((d / "paper" / "metrics.json").read_text())["controllers"],
-                 "reproduce.metrics", out)
-        for name in EXAMPLES:
-            _nsmc("run", str(ROOT / "examples" / f"{name}.toml"), "--out", str(d / name),
-                  "--no-progress")
-            _runs(d / name, f"run_{name}", out)
-        _nsmc("sweep", str(ROOT / "examples" / "sweep_payload.toml"), "--out",
-              str(d / "sweep"), "--scheduler", "synchronous", "--no-progress")
-        for p in sorted((d / "sweep" / "points").glob("*.json")):
-            doc = json.loads(p.read_text())
-            key = json.dumps(doc["config"].get("sweep"), sort_keys=True) + json.dumps(
-                {k: doc["config"][k] for k in ("controller", "change", "run")}, sort_keys=True)
-            _numbers({k: v for k, v in doc.items() if k != "config"},
-                     f"sweep[{hashlib.sha256(key.encode()).hexdigest()[:8]}]", out)
-    _batch(out)
+        work = keep if keep is not None else Path(tmp)
+        for part in parts:
+            t0 = time.perf_counter()
+            STEPS[part](work, out)
+            print(f"{part}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    out[META] = json.dumps({"nsmc": str(Path(nsmc.__file__).parent), "parts": list(parts)})
     return out
 
 
 def compare(old: dict[str, str], new: dict[str, str]) -> int:
+    old = {k: v for k, v in old.items() if k != META}
+    new = {k: v for k, v in new.items() if k != META}
     common = sorted(set(old) & set(new))
     differ = [k for k in common if old[k] != new[k]]
     only_old = sorted(set(old) - set(new))
     only_new = sorted(set(new) - set(old))
     print(f"{len(common)} fingerprints in both, {len(differ)} differ; "
           f"{len(only_old)} only in the old, {len(only_new)} only in the new")
-    for k in differ[:50]:
-        print(f"  differs: {k}")
-    for k in only_old[:50]:
-        print(f"  only old: {k}")
-    for k in only_new[:50]:
-        print(f"  only new: {k}")
+    for label, keys in (("differs", differ), ("only old", only_old), ("only new", only_new)):
+        for k in keys[:50]:
+            print(f"  {label}: {k}")
     return 1 if differ or only_old else 0
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--out", help="write the fingerprints (JSON) here")
+    ap.add_argument("--parts", default=",".join(PARTS),
+                    help=f"comma-separated, of {','.join(PARTS)} (default: all)")
+    ap.add_argument("--keep", metavar="DIR", help="keep the written outputs in DIR")
     ap.add_argument("--compare", nargs=2, metavar=("OLD", "NEW"))
     a = ap.parse_args()
     if a.compare:
         return compare(*(json.loads(Path(p).read_text()) for p in a.compare))
-    fp = fingerprint()
+    parts = tuple(x for x in a.parts.split(",") if x)
+    bad = [x for x in parts if x not in STEPS]
+    if bad:
+        print(f"--parts: {bad} not among {list(PARTS)}", file=sys.stderr)
+        return 2
+    keep = Path(a.keep) if a.keep else None
+    fp = fingerprint(parts, keep)
     text = json.dumps(fp, indent=1, sort_keys=True)
     if a.out:
-        Path(a.out).write_text(text)
-        print(f"{len(fp)} fingerprints -> {a.out}")
+        tmp = Path(a.out).with_suffix(".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, a.out)
+        print(f"{len(fp) - 1} fingerprints -> {a.out}")
     else:
         print(text)
     return 0
