@@ -35,9 +35,9 @@ import pytest
 
 from nsmc.cli import main as nsmc_main
 from nsmc.controllers import NSMC, PD, SMC, Controller, build_controller
-from nsmc.controllers.nsmc import NP_HEADER
+from nsmc.controllers.nsmc import PARAMS
 from nsmc.deploy import CompilerNotFound, export_c, load_compiled
-from nsmc.deploy.c_ports import C_PORTS, NSMC_SLOTS
+from nsmc.deploy.c_ports import C_PORTS, slots_read
 from nsmc.deploy.export_c import CFLAGS, render
 from nsmc.errors import ConfigError
 from nsmc.plants import TwoLinkArm
@@ -359,10 +359,9 @@ class NSMCWithUnknownSlot(NSMC):
 
 
 def _unknown_slot() -> int:
-    from nsmc.controllers import nsmc as mod
-
-    known = {getattr(mod, k) for k in NSMC_SLOTS}
-    return next(i for i in range(NP_HEADER) if i not in known)
+    read = slots_read("NP_", "nsmc.c.in")
+    known = {PARAMS.slot_of(sl.name) for sl in PARAMS.slots if f"NP_{sl.name.upper()}" in read}
+    return next(i for i in range(1, PARAMS.header) if i not in known)
 
 
 def _nsmc_unknown_slot() -> NSMC:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from nsmc.controllers import NSMC
-from nsmc.controllers.nsmc import NP_GUARD, NP_GUARD_FLOOR, NP_GUARD_LEVEL
+from nsmc.controllers.nsmc import P
 from nsmc.errors import ConfigError
 
 Z2 = np.zeros(2)
@@ -64,9 +64,9 @@ def test_repeated_crossings_stop_at_the_floor():
 def test_off_by_default_and_its_slots_zero():
     a, b = NSMC().reset(0), NSMC(gain_backoff=0.0).reset(0)
     np.testing.assert_array_equal(a.params_, b.params_)
-    assert a.params_[NP_GUARD] == a.params_[NP_GUARD_FLOOR] == a.params_[NP_GUARD_LEVEL] == 0.0
-    assert NSMC.paper().reset(0).params_[NP_GUARD] == 0.0  # the faithful form: off
-    assert NSMC.recommended().reset(0).params_[NP_GUARD] == 0.5
+    assert a.params_[P.gain_backoff] == a.params_[P.gain_backoff_floor] == a.params_[P.gain_backoff_level] == 0.0
+    assert NSMC.paper().reset(0).params_[P.gain_backoff] == 0.0  # the faithful form: off
+    assert NSMC.recommended().reset(0).params_[P.gain_backoff] == 0.5
 
 
 @pytest.mark.parametrize("key, value", [

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from nsmc.controllers import NSMC
-from nsmc.controllers.nsmc import HIDDEN_PER_JOINT, NP_NN1_PER_JOINT
+from nsmc.controllers.nsmc import HIDDEN_PER_JOINT, P
 from nsmc.errors import ConfigError
 from nsmc.plants import TwoLinkArm
 from nsmc.sim import SimOptions, simulate
@@ -97,11 +97,11 @@ def test_per_joint_learns_the_paper_arm():
 
 def test_shared_as_printed_per_joint_recommended_and_bad_values_are_refused():
     p, _ = NSMC()._build(0)
-    assert p[NP_NN1_PER_JOINT] == 0.0
+    assert p[P.nn1_per_joint] == 0.0
     p, _ = NSMC.paper()._build(0)
-    assert p[NP_NN1_PER_JOINT] == 0.0
+    assert p[P.nn1_per_joint] == 0.0
     p, _ = NSMC.recommended()._build(0)
-    assert p[NP_NN1_PER_JOINT] == 1.0
+    assert p[P.nn1_per_joint] == 1.0
     with pytest.raises(ConfigError, match=r"nsmc\.nn1_hidden = 'blocks' is not allowed: "
                                           r"one of \('shared', 'per_joint'\)"):
         NSMC(nn1_hidden="blocks").reset(0)

@@ -9,8 +9,7 @@ import pytest
 
 from nsmc.controllers import NSMC
 from nsmc.controllers.nsmc import (
-    NP_NN1_RATE,
-    NP_NN1_RATE_CAP,
+    P,
     RATE_EST_PRIOR,
 )
 from nsmc.errors import ConfigError
@@ -130,7 +129,7 @@ def test_off_by_default_its_slots_and_estimator_stay_zero():
     ref = Sinusoid(amplitude=(0.5, 0.8), frequency=(0.5, 0.7))
     for c in (NSMC.paper(), NSMC.recommended(), NSMC.recommended(plant, ref, Ts=0.002)):
         c.reset(0)
-        assert c.params_[NP_NN1_RATE] == 0.0 and c.params_[NP_NN1_RATE_CAP] == 0.0
+        assert c.params_[P.nn1_rate_gain] == 0.0 and c.params_[P.nn1_rate_cap] == 0.0
     c = NSMC.recommended(plant, ref, Ts=0.002)
     simulate(plant, c, ref, 0.2, options=SimOptions(Ts=0.002), initial_error=[0.1, 0.1])
     assert not np.any(c.state_layout().views(c.state_)["rate_est"])

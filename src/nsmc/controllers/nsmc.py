@@ -11,87 +11,22 @@ NN2 (31)-(42): gradient descent on J = (S'S + U_c'U_c)/2 for K (37)/(38) and G
 (41)/(42); the U_c-minimising terms act only inside the boundary layer |S_j| < S_b;
 G and K are clamped to their limits; entries whose limits coincide stay fixed.
 
-The paper leaves some points open. Each is a named hyperparameter here; ``paper()``
-sets the faithful reading, ``recommended()`` the documented recommended preset
-(docs/reproduction.md gives the measured evidence for both):
+The module reads in four parts:
 
-``nn2_increments``
-    ``"per_sample"`` (faithful: (37), (41) are the increments applied every sample) or
-    ``"rate"`` (they are rates, multiplied by Ts).
-``integral``, ``integral_leak``, ``integral_reset``
-    How Int h(S_i) dt in (37) is discretised (``"rectangle"``: I += Ts h(S_k);
-    ``"trapezoid"``), an optional leak (1/s) and an optional reset whenever S_i enters
-    the boundary layer. Faithful: rectangle, no leak, no reset.
-``nn1_derivative``
-    ``"printed"`` uses (28) with its 1/2 and (30) without it, as printed; ``"exact"``
-    puts the 1/2 of h' in (30) too (the true gradient of (24)).
-``nn1_bias``
-    NN1 bias inputs (the paper prints none; faithful: False).
-``boundary_layer``
-    S_b of (38), (42) (not published).
-``input_max``
-    The maxima that normalise Z (not published): one value per component of
-    [X_d; X] or a pair (position max rad, velocity max rad/s) used for every joint.
-``adapt_stop_error``
-    G and K stop adapting while every joint's position error is below this (rad);
-    0 never stops. The paper says adaptation "should be stopped" but gives no level.
-
-NN1 stabilisers, beside the printed backpropagation (all off in ``paper()``; the
-measured study is ``nsmc study --stabilisers``, docs/any_manipulator.md):
-
-``nn1_step``
-    ``"plain"`` (faithful: step mu) or ``"normalised"`` (each layer's step is
-    mu / (1 + |x|^2) with x that layer's input, Z for the hidden layer and the hidden
-    outputs Y for the output layer: the normalised-gradient (NLMS) step, so the
-    learning loop's gain does not grow as the hidden units open up).
-    ``"sliding_rate"``: each output's error signal is scaled so that one update moves
-    U_eq_hat,j by at most lam_j Ts U_c,j, with lam_j = ``nn1_rate_gain`` x the sliding
-    loop's rate h'(0) G_v,jj K_jj b_j and lam_j Ts <= ``nn1_rate_cap`` (0.05: with noisy
-    encoders a cap of 0.15 lets the learning loop run away, 0.1 and 0.05 do not;
-    docs/any_manipulator.md). NN1's learning is a loop around the sliding loop;
-    linearised, the two ring unless the learning gain stays below the sliding rate,
-    which depends on the joint's inertia. b_j, about
-    (M^-1)_jj, is estimated online without a model: the change of the acceleration
-    measured over one sample, (q'_k - q'_k-1) / Ts, against the change of the torque
-    commanded the sample before, by least squares over the whole run, regularised
-    towards 0 (a joint learns once its own data show its inertia). It assumes the
-    commanded torque is applied (no saturation) and a q' clean enough to difference.
-``nn1_leak``, ``nn1_leak_rule``
-    A leak on every NN1 weight, W += ... - mu sigma W (``"sigma"``-modification) or
-    - mu sigma |U_c / U_max| W (``"e"``-modification, leak only while there is an
-    error signal); 0 off. With the normalised step, mu in the leak is the hidden
-    layer's step, mu / (1 + |Z|^2), for both layers.
-``nn1_dead_zone``
-    No learning from output j while |U_c,j| < nn1_dead_zone x U_max,j (a dead zone on
-    the error signal); 0 off.
-``nn1_weight_max``
-    Every NN1 weight is projected onto [-w, w] after each update; inf off.
-``nn1_hidden``
-    ``"shared"`` (faithful: every output reads all 4n hidden units (23)) or
-    ``"per_joint"``: the hidden units are split into m groups of 8, and output j reads
-    only group j (and the bias unit), so a hidden unit learns from one joint's error
-    signal. Every group still sees the whole Z. On a shared layer a heavy joint's
-    learning moves the hidden units a light joint's output reads; its error signal is
-    then the light joint's disturbance (UR5's wrist 3, docs/any_manipulator.md). A
-    learned state with weights outside the groups (trained on a shared layer) does not
-    load into per-joint groups (:meth:`NSMC.set_state` raises a ConfigError).
-``nn1_inputs``
-    ``"desired_and_state"`` (faithful: Z = [X_d; X] (22)) or ``"desired"`` (the X
-    inputs held at zero, as in Kawato's feedback-error learning: NN1 is then a learned
-    feedforward U_eq_hat(X_d) and cannot learn a state feedback of its own).
-
-A sample-rate guard, beside the printed method (off in ``paper()``, on in ``recommended()``;
-docs/any_manipulator.md, "Arms the rule was not designed on"):
-
-``gain_backoff``, ``gain_backoff_floor``, ``gain_backoff_level``
-    0 off. Otherwise a factor in (0, 1): whenever S_j jumps from beyond
-    +-gain_backoff_level to beyond the opposite level in one sample (the signature of a
-    sampled loop gain h'(0) G_v K_jj Ts / M_jj above 2, which K sized from tau_max
-    reaches on a light distal joint), K_jj and NN1's output weights of joint j are
-    multiplied by it, K_jj no lower than gain_backoff_floor x K_max,jj. The level (2:
-    h(S) at 0.76 of its range) stands above the boundary layer so that sensor noise
-    does not trip it. It acts with NN2 off too (the fixed-gain twin keeps it), before
-    this sample's U_c.
+* :data:`HYPERPARAMETERS`, the one table of every hyperparameter (default, constraint,
+  doc, slot of ``p``): the constructor, validation, packing, docs/configuration.md and
+  the C export's slot list derive from it. The paper leaves some points open; each is
+  a row there (``nn2_increments``, ``integral*``, ``nn1_derivative``, ``nn1_bias``,
+  ``boundary_layer``, ``input_max``, ``adapt_stop_error``), and so is each stabiliser
+  beside the printed method (``nn1_step``, ``nn1_leak*``, ``nn1_dead_zone``,
+  ``nn1_weight_max``, ``nn1_hidden``, ``nn1_inputs``, the sample-rate guard
+  ``gain_backoff*``). ``paper()`` sets the faithful reading, ``recommended()`` the
+  documented recommended preset (docs/reproduction.md gives the measured evidence);
+* :data:`PARAMS` and :func:`nsmc_state_shapes`, the layouts of ``p`` and ``s``;
+* the compiled step, :func:`nsmc_core`: the paper's stages in the order of
+  docs/equations.md, each an inlined function, with every stabiliser a stage of its
+  own (the stage's docstring says what the option does and why);
+* the class, its sizing rules and its presets.
 """
 
 from __future__ import annotations
@@ -104,7 +39,18 @@ import numpy as np
 from ..compiled import kernel
 from ..errors import ConfigError
 from .base import Capabilities, Controller, as_matrix
-from .layout import StateLayout
+from .hyperparameters import (
+    Choice,
+    Flag,
+    Hyperparameter,
+    HyperparameterTable,
+    Integer,
+    Matrix,
+    Real,
+    above,
+    at_least,
+)
+from .layout import ParamLayout, Slot, StateLayout
 from .paper_values import (
     PAPER_G_INIT,
     PAPER_G_MAX,
@@ -129,44 +75,219 @@ NN1_HIDDEN = ("shared", "per_joint")
 
 
 # --------------------------------------------------------------------------------------
-# The compiled step (22)-(42): p holds the hyperparameters, s the learned state + scratch
+# The hyperparameters: one row each
 # --------------------------------------------------------------------------------------
-# scalar slots of p
-NP_M = 0
-NP_MU = 1
-NP_G1, NP_G2, NP_G3, NP_G4 = 2, 3, 4, 5
-NP_SB = 6
-NP_NN2_SCALE = 7  # 1 (per-sample increments) or Ts (rates)
-NP_HIDDEN_FACTOR = 8  # 1 as printed in (30), 0.5 exact derivative
-NP_BIAS = 9  # 1: NN1 has bias inputs
-NP_INT_MODE = 10  # 0 rectangle, 1 trapezoid
-NP_INT_LEAK = 11  # 1/s
-NP_INT_RESET = 12  # 1: reset Int h(S_i) when S_i enters the boundary layer
-NP_STOP_ERR = 13  # rad; 0 never stop
-NP_TS = 14
-NP_LEARN_NN1 = 15
-NP_USE_NN1 = 16
-NP_ADAPT_NN2 = 17
-NP_BL_RULE = 18  # 1: (38),(42) boundary layer; 0: (37),(41) everywhere
-NP_NN1_OUT_FACTOR = 19  # 0.5 as printed in (28)
-# NN1 stabilisers (all off in the faithful form; module docstring, "nn1_*")
-NP_NN1_NORMALISED = 20  # 1: step mu / (1 + |Z|^2)
-NP_NN1_LEAK = 21  # sigma of the sigma- or e-modification; 0 off
-NP_NN1_EMOD = 22  # 1: e-modification (leak x |U_c / U_max|); 0: sigma-modification
-NP_NN1_DEAD_ZONE = 23  # no learning from output j while |U_c,j| < this x U_max,j
-NP_NN1_WEIGHT_MAX = 24  # weights projected onto [-w, w]; 0 off
-NP_NN1_DESIRED_ONLY = 25  # 1: NN1 sees X_d only (the X inputs held at 0)
-# the sample-rate guard (module docstring, "gain_backoff"); 0 off
-NP_GUARD = 26  # factor on K_jj and NN1's output weights of joint j at each layer crossing
-NP_GUARD_FLOOR = 27  # K_jj >= this x K_max,jj under the guard
-NP_GUARD_LEVEL = 28  # |S_j| a jump must exceed on both sides
-# the sliding-rate step (nn1_step = "sliding_rate"): per joint, NN1's learning gain is
-# kappa x the sliding loop's rate h'(0) G_v,jj K_jj b_j, b_j ~ (M^-1)_jj estimated online
-NP_NN1_RATE = 29  # kappa; 0 off
-NP_NN1_RATE_CAP = 30  # the learning gain per sample is at most this
-# nn1_hidden = "per_joint": output j reads only its own HIDDEN_PER_JOINT hidden units
-NP_NN1_PER_JOINT = 31  # 1: per-joint hidden groups; 0 shared (as printed)
-NP_HEADER = 40  # slots 32-39 spare, zero
+class InputMaxima:
+    """Z's normalising maxima: a (position, velocity) pair for every joint, or all 2n =
+    4m of [q_d, q_d', q, q'], each > 0; checked as the 4m-vector."""
+
+    def allowed(self, m: int) -> str:
+        return f"a pair (rad, rad/s) or {4 * m} finite numbers > 0"
+
+    def check(self, field: str, value: Any, m: int) -> np.ndarray:
+        n = 2 * m
+        try:
+            pos, vel = as_matrix(field, value, (2,))
+            a = np.concatenate([np.full(m, pos), np.full(m, vel)] * 2)
+        except ConfigError:
+            try:
+                a = as_matrix(field, value, (2 * n,))
+            except ConfigError:
+                raise ConfigError(field, value,
+                                  f"a pair (rad, rad/s) or {2 * n} finite numbers") from None
+        if np.any(a <= 0):
+            raise ConfigError(field, value, "numbers > 0")
+        return a
+
+
+def _gains(cols: str) -> Matrix:
+    """A gain or limit of shape (m, n) (G) or (m, m) (K)."""
+    return Matrix(lambda m: (m, 2 * m) if cols == "n" else (m, m))
+
+
+def _fraction(lo_open: bool, text: str, *, zero: bool = False) -> Real:
+    """A number in (0, 1] (or [0, 1) with ``lo_open`` False), raw value in the error."""
+    ok = (lambda x: 0.0 < x <= 1.0) if lo_open else (lambda x: 0.0 <= x < 1.0)
+    return Real(ok, text, finite=False, zero=zero)
+
+
+#: Every hyperparameter of NSMC, in constructor order. ``slot`` names where ``p`` holds
+#: it (:data:`PARAMS`); G_init, K_init and weight_init set the initial learned state.
+HYPERPARAMETERS = HyperparameterTable("nsmc", [
+    Hyperparameter("n_joints", 2, Integer(1), "number of joints m (n = 2m states)",
+                   "n_joints"),
+    Hyperparameter("Ts", PAPER_TS, above(0.0), "sample time, s: the h(S) integral and "
+                   "nn2_increments = 'rate'", "Ts"),
+    Hyperparameter("mu", PAPER_MU, at_least(0.0), "NN1 learning rate of (25), (29)", "mu"),
+    Hyperparameter("gammas", PAPER_GAMMAS,
+                   Matrix(lambda m: (4,), lambda a: not np.any(a < 0), "four numbers >= 0"),
+                   "NN2 rates [g1, g2, g3, g4] of (37), (41)", "gammas"),
+    Hyperparameter("G_init", PAPER_G_INIT, _gains("n"), "sliding-surface slopes at "
+                   "the start, (m, 2m); S = G E, E = X_d - X (5)-(7)"),
+    Hyperparameter("G_min", PAPER_G_MIN, _gains("n"), "G's lower limits (an entry "
+                   "whose limits coincide stays fixed)", "G_min"),
+    Hyperparameter("G_max", PAPER_G_MAX, _gains("n"), "G's upper limits", "G_max"),
+    Hyperparameter("K_init", PAPER_K_INIT, _gains("m"), "corrective gain at the start, "
+                   "(m, m), N m; U_c = K h(S) (17)"),
+    Hyperparameter("K_min", PAPER_K_MIN, _gains("m"), "K's lower limits, N m", "K_min"),
+    Hyperparameter("K_max", PAPER_K_MAX, _gains("m"), "K's upper limits, N m", "K_max"),
+    Hyperparameter("U_max", (500.0, 200.0),
+                   Matrix(lambda m: (m,), lambda a: not np.any(a <= 0), "numbers > 0 (N m)"),
+                   "NN1's output scale per joint, N m (23)", "U_max"),
+    Hyperparameter("input_max", (np.pi, 5.0), InputMaxima(),
+                   "Z's normalising maxima (not published): per component of [q_d, q_d', "
+                   "q, q'], or a pair (rad, rad/s) for every joint", "input_max"),
+    Hyperparameter("boundary_layer", 0.5, above(0.0), "S_b of (38), (42) (not published)",
+                   "boundary_layer"),
+    Hyperparameter("nn2_increments", "per_sample", Choice(NN2_INCREMENTS),
+                   "(37), (41) as increments per sample (as printed) or as rates x Ts",
+                   "nn2_step_scale"),
+    Hyperparameter("integral", "rectangle", Choice(INTEGRALS),
+                   "discretisation of Int h(S_i) dt in (37)", "integral_trapezoid"),
+    Hyperparameter("integral_leak", 0.0, at_least(0.0), "a leak on Int h(S_i) dt, 1/s; "
+                   "0 off", "integral_leak"),
+    Hyperparameter("integral_reset", False, Flag(), "reset Int h(S_i) dt whenever S_i "
+                   "enters the boundary layer", "integral_reset"),
+    Hyperparameter("nn1_derivative", "printed", Choice(NN1_DERIVATIVES),
+                   "(30) as printed, or with h's 1/2 (the exact gradient of (24))",
+                   "nn1_hidden_factor"),
+    Hyperparameter("nn1_bias", False, Flag(), "bias inputs of NN1 (none printed)",
+                   "nn1_bias"),
+    Hyperparameter("adapt_stop_error", 1e-3, at_least(0.0), "G and K stop adapting while "
+                   "every position error is below this, rad; 0 never stops",
+                   "adapt_stop_error"),
+    Hyperparameter("boundary_layer_rule", True, Flag(), "(38), (42); false: (37), (41) "
+                   "everywhere", "boundary_layer_rule"),
+    Hyperparameter("use_nn1", True, Flag(), "NN1's output in U (14)", "use_nn1"),
+    Hyperparameter("learn_nn1", True, Flag(), "NN1 learns (25), (29)", "learn_nn1"),
+    Hyperparameter("adapt_nn2", True, Flag(), "G and K adapt (37)-(42); with use_nn1 "
+                   "false: the fixed-gain SMC U = K h(G E)", "adapt_nn2"),
+    Hyperparameter("weight_init", 0.01, at_least(0.0), "NN1's weights start uniform in "
+                   "[-w, w] from the seed"),
+    Hyperparameter("nn1_step", "plain", Choice(NN1_STEPS), "NN1's step: plain mu, "
+                   "normalised by each layer's input, or bounded by the sliding rate",
+                   "nn1_normalised, nn1_rate_gain"),
+    Hyperparameter("nn1_leak", 0.0, at_least(0.0), "sigma of a leak on every NN1 weight; "
+                   "0 off", "nn1_leak"),
+    Hyperparameter("nn1_leak_rule", "sigma", Choice(NN1_LEAK_RULES), "sigma-modification, "
+                   "or e-modification (leak x |U_c / U_max|)", "nn1_e_modification"),
+    Hyperparameter("nn1_dead_zone", 0.0,
+                   _fraction(False, "a number in [0, 1) (fraction of U_max)"),
+                   "no learning from output j while |U_c,j| < this x U_max,j; 0 off",
+                   "nn1_dead_zone"),
+    Hyperparameter("nn1_weight_max", math.inf,
+                   Real(lambda x: x > 0.0, "a number > 0 (inf: no projection)", finite=False),
+                   "every NN1 weight projected onto [-w, w] after each update; inf off",
+                   "nn1_weight_max"),
+    Hyperparameter("nn1_inputs", "desired_and_state", Choice(NN1_INPUTS), "Z = [X_d; X] "
+                   "(22), or X_d only (X held at 0: a learned feedforward)",
+                   "nn1_desired_only"),
+    Hyperparameter("gain_backoff", 0.0,
+                   Real(lambda x: 0.0 < x < 1.0, "0 (off) or a factor in (0, 1)",
+                        finite=False, zero=True),
+                   "the sample-rate guard's factor on K_jj and joint j's NN1 output "
+                   "weights when S_j jumps across the layer; 0 off", "gain_backoff"),
+    Hyperparameter("gain_backoff_floor", 1e-3,
+                   _fraction(True, "a fraction of K_max in (0, 1]"),
+                   "the guard lowers K_jj no further than this x K_max,jj",
+                   "gain_backoff_floor"),
+    Hyperparameter("gain_backoff_level", 2.0,
+                   Real(lambda x: 0.0 < x < math.inf, "a level > 0 of S", finite=False),
+                   "|S_j| a jump must exceed on both sides to trip the guard",
+                   "gain_backoff_level"),
+    Hyperparameter("nn1_rate_gain", 0.7,
+                   Real(lambda x: 0.0 < x < math.inf,
+                        "a factor > 0 on the estimated sliding rate", finite=False),
+                   "nn1_step = 'sliding_rate': NN1's learning gain over the sliding "
+                   "loop's rate", "nn1_rate_gain"),
+    Hyperparameter("nn1_rate_cap", 0.05,
+                   _fraction(True, "a learning gain per sample in (0, 1]"),
+                   "nn1_step = 'sliding_rate': the learning gain per sample at most",
+                   "nn1_rate_cap"),
+    Hyperparameter("nn1_hidden", "shared", Choice(NN1_HIDDEN), "every output reads all 4n "
+                   "hidden units (23), or only its joint's group of 8", "nn1_per_joint"),
+])
+
+
+def _relations(v: dict[str, Any]) -> None:
+    """What no single row can check: limits ordered, initial values within them, a
+    velocity term in every S_j, and a K_max diagonal for the sliding-rate step's prior."""
+    m = v["n_joints"]
+    for X in ("G", "K"):
+        lo, hi, x0 = v[f"{X}_min"], v[f"{X}_max"], v[f"{X}_init"]
+        if np.any(lo > hi):
+            raise ConfigError(f"nsmc.{X}_min", lo.tolist(), f"<= {X}_max elementwise")
+        if np.any(x0 < lo) or np.any(x0 > hi):
+            raise ConfigError(f"nsmc.{X}_init", x0.tolist(),
+                              f"within [{X}_min, {X}_max] elementwise")
+    if np.any(np.diag(v["G_init"][:, m:]) <= 0) or np.any(np.diag(v["G_min"][:, m:]) <= 0):
+        raise ConfigError("nsmc.G_min", v["G_min"].tolist(),
+                          "velocity coefficients G[j, m+j] > 0 (S_j must contain e_j')")
+    if v["nn1_step"] == "sliding_rate" and np.any(np.diag(v["K_max"]) <= 0):
+        raise ConfigError("nsmc.K_max", v["K_max"].tolist(), "a diagonal > 0 with "
+                          "nn1_step = 'sliding_rate' (it scales the estimator's prior)")
+
+
+# --------------------------------------------------------------------------------------
+# The layouts of p (hyperparameters) and s (learned state + scratch)
+# --------------------------------------------------------------------------------------
+def _when(flag: str, slot: str) -> Any:
+    """A slot that holds its hyperparameter only while the option ``flag`` is on."""
+    return lambda v: v[slot] if v[flag] else 0.0
+
+
+def _sliding_rate(slot: str) -> Any:
+    return lambda v: v[slot] if v["nn1_step"] == "sliding_rate" else 0.0
+
+
+#: The scalar slots of p in storage order, each packed from the validated
+#: hyperparameters; the arrays follow from slot 40 (:func:`nsmc_param_shapes`).
+PARAMS = ParamLayout([
+    Slot("n_joints"),
+    Slot("mu"),
+    Slot("gammas", 4),
+    Slot("boundary_layer"),
+    Slot("nn2_step_scale", pack=lambda v: 1.0 if v["nn2_increments"] == "per_sample"
+         else v["Ts"], doc="1 (per-sample increments) or Ts (rates)"),
+    Slot("nn1_hidden_factor", pack=lambda v: 1.0 if v["nn1_derivative"] == "printed"
+         else 0.5, doc="1 as printed in (30), 0.5 the exact derivative"),
+    Slot("nn1_bias", pack=lambda v: float(v["nn1_bias"])),
+    Slot("integral_trapezoid", pack=lambda v: float(INTEGRALS.index(v["integral"]))),
+    Slot("integral_leak"),
+    Slot("integral_reset", pack=lambda v: float(v["integral_reset"])),
+    Slot("adapt_stop_error"),
+    Slot("Ts"),
+    Slot("learn_nn1", pack=lambda v: float(v["learn_nn1"])),
+    Slot("use_nn1", pack=lambda v: float(v["use_nn1"])),
+    Slot("adapt_nn2", pack=lambda v: float(v["adapt_nn2"])),
+    Slot("boundary_layer_rule", pack=lambda v: float(v["boundary_layer_rule"])),
+    Slot("nn1_output_factor", pack=lambda v: 0.5, doc="h'(x) = (1 - h^2) / 2 in (28)"),
+    Slot("nn1_normalised", pack=lambda v: float(v["nn1_step"] == "normalised")),
+    Slot("nn1_leak"),
+    Slot("nn1_e_modification", pack=lambda v: float(v["nn1_leak_rule"] == "e")),
+    Slot("nn1_dead_zone"),
+    Slot("nn1_weight_max", pack=lambda v: v["nn1_weight_max"]
+         if math.isfinite(v["nn1_weight_max"]) else 0.0, doc="0: no projection"),
+    Slot("nn1_desired_only", pack=lambda v: float(v["nn1_inputs"] == "desired")),
+    Slot("gain_backoff"),
+    Slot("gain_backoff_floor", pack=_when("gain_backoff", "gain_backoff_floor")),
+    Slot("gain_backoff_level", pack=_when("gain_backoff", "gain_backoff_level")),
+    Slot("nn1_rate_gain", pack=_sliding_rate("nn1_rate_gain"), doc="0: plain step"),
+    Slot("nn1_rate_cap", pack=_sliding_rate("nn1_rate_cap")),
+    Slot("nn1_per_joint", pack=lambda v: float(v["nn1_hidden"] == "per_joint")),
+], header=40)
+#: the slots as compile-time constants of the kernels: ``p[P.mu]``; the blocks start at
+#: P_HEADER
+P = PARAMS.index
+P_HEADER = PARAMS.header
+#: the blocks of p after the header, in storage order (shapes: nsmc_param_shapes); the
+#: masks hold 1 where G or K adapts (its limits differ)
+PARAM_BLOCKS = ("U_max", "input_max", "G_min", "G_max", "K_min", "K_max", "G_adapts",
+                "K_adapts")
+_BLOCK_PACK: dict[str, Any] = {
+    "G_adapts": lambda v: v["G_min"] != v["G_max"],
+    "K_adapts": lambda v: v["K_min"] != v["K_max"]}
+
 #: hidden units per joint: NN1 has 4n = 8m hidden units (22), split evenly by joint. Fixed
 #: by the printed layer size, not a tunable: the groups must tile the layer exactly.
 HIDDEN_PER_JOINT = 8
@@ -180,19 +301,35 @@ def _off_group(m: int) -> np.ndarray:
 
 
 @kernel(inline=True)
-def nsmc_p_offsets(m):
-    """Offsets in p: U_max, Z_max, G_min, G_max, K_min, K_max, G_mask, K_mask, end."""
+def nsmc_param_shapes(m):
+    """Sizes of the blocks of PARAM_BLOCKS for m joints (n = 2m): U_max (m), input_max
+    (2n), G_min, G_max (m x n), K_min, K_max (m x m), the G and K masks."""
     n = 2 * m
-    o_umax = NP_HEADER
-    o_zmax = o_umax + m
-    o_gmin = o_zmax + 2 * n
-    o_gmax = o_gmin + m * n
-    o_kmin = o_gmax + m * n
-    o_kmax = o_kmin + m * m
-    o_gmask = o_kmax + m * m
-    o_kmask = o_gmask + m * n
-    end = o_kmask + m * m
+    return (m, 2 * n, m * n, m * n, m * m, m * m, m * n, m * m)
+
+
+@kernel(inline=True)
+def nsmc_p_offsets(m):
+    """Offsets in p of the PARAM_BLOCKS (U_max, Z_max, G_min, G_max, K_min, K_max, G
+    mask, K mask), then the total length."""
+    b = nsmc_param_shapes(m)
+    o_umax = P_HEADER
+    o_zmax = o_umax + b[0]
+    o_gmin = o_zmax + b[1]
+    o_gmax = o_gmin + b[2]
+    o_kmin = o_gmax + b[3]
+    o_kmax = o_kmin + b[4]
+    o_gmask = o_kmax + b[5]
+    o_kmask = o_gmask + b[6]
+    end = o_kmask + b[7]
     return o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, end
+
+
+def param_layout(m: int) -> ParamLayout:
+    """:data:`PARAMS` with its blocks for m joints."""
+    shapes = nsmc_param_shapes.py_func(m)
+    return PARAMS.with_blocks([(name, (size,), _BLOCK_PACK.get(name))
+                               for name, size in zip(PARAM_BLOCKS, shapes, strict=True)])
 
 
 #: the learned state (first N_LEARNED blocks) and scratch of ``s``, in storage order:
@@ -200,10 +337,12 @@ def nsmc_p_offsets(m):
 STATE_BLOCKS = ("W_z", "W_y", "G", "K", "int_h", "h_prev", "S_prev", "count",
                 "rate_est", "Z", "Y", "dy", "E")
 N_LEARNED = 9
-#: the estimator's columns per joint: the previous sample's measured q', acceleration
-#: (q'_k - q'_k-1) / Ts, the two previous torques, the sums of d_acc d_tau and d_tau^2,
-#: and the samples it has seen (its own count: a warm start from a state trained
-#: without it, whose sample count is already large, must not feed it a jump from 0)
+#: the sliding-rate estimator's columns per joint (a row of ``rate_est``): the previous
+#: sample's measured q', the acceleration (q'_k - q'_k-1) / Ts, the torques commanded
+#: one and two samples before, the sums of d_acc d_tau and d_tau^2, and the samples it
+#: has seen (its own count: a warm start from a state trained without it, whose sample
+#: count is already large, must not feed it a jump from 0)
+EST_DQ, EST_ACC, EST_TAU1, EST_TAU2, EST_SUM_DA_DTAU, EST_SUM_DTAU2, EST_SAMPLES = range(7)
 RATE_EST_COLS = 7
 #: its regulariser: the sums start as if 100 samples of d_tau = 1e-3 K_max,jj had shown
 #: b_j = 0, so a joint's learning gain stays ~0 until its own data outweigh that
@@ -248,9 +387,534 @@ def nsmc_s_offsets(m):
             o_e, end)
 
 
+@kernel(inline=True)
+def nsmc_diag_offsets(m):
+    """Offsets in diag (controllers/base.py): S, U_eq_hat, U_c (m each), G, K."""
+    return 0, m, 2 * m, 3 * m, 3 * m + 2 * m * m
+
+
+# --------------------------------------------------------------------------------------
+# The compiled step, stage by stage (docs/equations.md). Every stage is inlined into
+# nsmc_core; p's slots are P.<name>, s's blocks at the offsets of nsmc_s_offsets.
+# --------------------------------------------------------------------------------------
+@kernel(inline=True)
+def state_error(s, q, dq, qd, dqd, m):
+    """E = X_d - X (5): the position errors, then the velocity errors."""
+    o_e = nsmc_s_offsets(m)[12]
+    for i in range(m):
+        s[o_e + i] = qd[i] - q[i]
+        s[o_e + m + i] = dqd[i] - dq[i]
+
+
+@kernel(inline=True)
+def sliding_surface(s, diag, m):
+    """S = G E (6), into diag's S."""
+    n = 2 * m
+    so = nsmc_s_offsets(m)
+    o_g, o_e = so[2], so[12]
+    d_S = nsmc_diag_offsets(m)[0]
+    for j in range(m):
+        S = 0.0
+        for i in range(n):
+            S += s[o_g + j * n + i] * s[o_e + i]
+        diag[d_S + j] = S
+
+
+@kernel(inline=True)
+def rate_estimator_observe(p, s, dq, m):
+    """Stabiliser (nn1_step = 'sliding_rate'): b_j ~ (M^-1)_jj by least squares. The
+    acceleration measured over the last sample answers the torque commanded the sample
+    before, so the change of one over the change of the other estimates b_j over the
+    whole run, without a model (it assumes that torque was applied unsaturated and a q'
+    clean enough to difference)."""
+    Ts = p[P.Ts]
+    o_rate = nsmc_s_offsets(m)[8]
+    for j in range(m):
+        est = o_rate + j * RATE_EST_COLS  # joint j's row of the estimator
+        acc = (dq[j] - s[est + EST_DQ]) / Ts
+        if s[est + EST_SAMPLES] >= 3.0:  # an acceleration and two torques of its own
+            d_acc = acc - s[est + EST_ACC]
+            d_tau = s[est + EST_TAU1] - s[est + EST_TAU2]
+            s[est + EST_SUM_DA_DTAU] += d_acc * d_tau
+            s[est + EST_SUM_DTAU2] += d_tau * d_tau
+        s[est + EST_DQ] = dq[j]
+        s[est + EST_ACC] = acc
+        s[est + EST_SAMPLES] += 1.0
+
+
+@kernel(inline=True)
+def sample_rate_guard(p, s, diag, m):
+    """Stabiliser (gain_backoff): S_j jumped from beyond +-gain_backoff_level to beyond
+    the opposite level in one sample, the signature of a sampled loop gain h'(0) G_v K_jj
+    Ts / M_jj above 2 (K sized from tau_max reaches it on a light distal joint): K_jj and
+    NN1's output weights of joint j shrink by the factor, K_jj no lower than
+    gain_backoff_floor x K_max,jj. The level stands above the boundary layer so that
+    sensor noise does not trip it; it acts with NN2 off too, before this sample's U_c."""
+    nh = 8 * m + 1
+    so = nsmc_s_offsets(m)
+    o_wy, o_k, o_sprev = so[1], so[3], so[6]
+    o_kmax = nsmc_p_offsets(m)[5]
+    d_S = nsmc_diag_offsets(m)[0]
+    for i in range(m):
+        S_before = s[o_sprev + i]
+        S_now = diag[d_S + i]
+        level = p[P.gain_backoff_level]
+        if S_now * S_before < 0.0 and abs(S_before) >= level and abs(S_now) >= level:
+            jj = i * m + i
+            backed_off = p[P.gain_backoff] * s[o_k + jj]
+            floor = p[P.gain_backoff_floor] * p[o_kmax + jj]
+            s[o_k + jj] = floor if backed_off < floor else backed_off
+            for ih in range(nh):
+                s[o_wy + i * nh + ih] *= p[P.gain_backoff]
+
+
+@kernel(inline=True)
+def sigmoid_integral(p, s, diag, m):
+    """h(S_i) (18), kept in h_prev for U_c and NN2, and Int h(S_i) dt of (37): rectangle
+    or trapezoid (``integral``), with an optional leak and an optional reset on entering
+    the boundary layer; S_i kept in S_prev."""
+    Ts = p[P.Ts]
+    Sb = p[P.boundary_layer]
+    so = nsmc_s_offsets(m)
+    o_int, o_hprev, o_sprev, o_count = so[4], so[5], so[6], so[7]
+    d_S = nsmc_diag_offsets(m)[0]
+    for i in range(m):
+        hS = shifted_sigmoid(diag[d_S + i])
+        if p[P.integral_reset] != 0.0 and abs(s[o_sprev + i]) >= Sb \
+                and abs(diag[d_S + i]) < Sb:
+            s[o_int + i] = 0.0
+        if p[P.integral_leak] != 0.0:
+            s[o_int + i] *= 1.0 - p[P.integral_leak] * Ts
+        if p[P.integral_trapezoid] == 1.0 and s[o_count] > 0.0:
+            s[o_int + i] += 0.5 * Ts * (hS + s[o_hprev + i])
+        else:
+            s[o_int + i] += Ts * hS
+        s[o_hprev + i] = hS
+        s[o_sprev + i] = diag[d_S + i]
+    s[o_count] += 1.0
+
+
+@kernel(inline=True)
+def corrective_control(s, diag, m):
+    """U_c = K h(S) (17), into diag's U_c; then the G and K that produced this sample's
+    output (before adaptation) into diag."""
+    n = 2 * m
+    so = nsmc_s_offsets(m)
+    o_g, o_k, o_hprev = so[2], so[3], so[5]
+    do = nsmc_diag_offsets(m)
+    d_uc, d_g, d_k = do[2], do[3], do[4]
+    for j in range(m):
+        uc = 0.0
+        for i in range(m):
+            uc += s[o_k + j * m + i] * s[o_hprev + i]
+        diag[d_uc + j] = uc
+    for i in range(m * n):
+        diag[d_g + i] = s[o_g + i]
+    for i in range(m * m):
+        diag[d_k + i] = s[o_k + i]
+
+
+@kernel(inline=True)
+def nn1_input_vector(p, s, q, dq, qd, dqd, m):
+    """Z = [X_d; X] / Z_max (22), then the bias input (1 with nn1_bias, else 0). With
+    nn1_inputs = 'desired' the X inputs are held at 0 (Kawato's feedback-error learning:
+    a learned feedforward U_eq_hat(X_d), no state feedback of its own)."""
+    n = 2 * m
+    o_z = nsmc_s_offsets(m)[9]
+    o_zmax = nsmc_p_offsets(m)[1]
+    for i in range(m):
+        s[o_z + i] = qd[i] / p[o_zmax + i]
+        s[o_z + m + i] = dqd[i] / p[o_zmax + m + i]
+        if p[P.nn1_desired_only] != 0.0:
+            s[o_z + n + i] = 0.0
+            s[o_z + n + m + i] = 0.0
+        else:
+            s[o_z + n + i] = q[i] / p[o_zmax + n + i]
+            s[o_z + n + m + i] = dq[i] / p[o_zmax + n + m + i]
+    s[o_z + 2 * n] = p[P.nn1_bias]
+
+
+@kernel(inline=True)
+def nn1_hidden_layer(p, s, m):
+    """Y = h(W_z Z) (22), then the bias unit."""
+    n = 2 * m
+    nz = 2 * n + 1
+    so = nsmc_s_offsets(m)
+    o_wz, o_z, o_y = so[0], so[9], so[10]
+    for j in range(4 * n):
+        a = 0.0
+        for i in range(nz):
+            a += s[o_wz + j * nz + i] * s[o_z + i]
+        s[o_y + j] = shifted_sigmoid(a)
+    s[o_y + 4 * n] = p[P.nn1_bias]
+
+
+@kernel(inline=True)
+def nn1_output_layer(p, s, diag, m):
+    """U_eq_hat = U_max g(W_y Y) (23), into diag's U_eq, and each output's error signal
+    dy_j = (U_c,j / U_max,j) g'(Unet_j) (26)-(28), U_c standing for the unknown error of
+    U_eq_hat (27). With nn1_hidden = 'per_joint' output j reads only its own group of
+    HIDDEN_PER_JOINT hidden units and the bias unit: on a shared layer a heavy joint's
+    learning moves the units a light joint's output reads."""
+    n = 2 * m
+    nh = 4 * n + 1
+    so = nsmc_s_offsets(m)
+    o_wy, o_y, o_dy = so[1], so[10], so[11]
+    o_umax = nsmc_p_offsets(m)[0]
+    do = nsmc_diag_offsets(m)
+    d_ueq, d_uc = do[1], do[2]
+    grouped = p[P.nn1_per_joint] != 0.0
+    for j in range(m):
+        a = 0.0
+        if grouped:  # its own hidden units, then the bias unit
+            for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
+                a += s[o_wy + j * nh + i] * s[o_y + i]
+            a += s[o_wy + j * nh + 4 * n] * s[o_y + 4 * n]
+        else:
+            for i in range(nh):
+                a += s[o_wy + j * nh + i] * s[o_y + i]
+        g = shifted_sigmoid(a)
+        diag[d_ueq + j] = p[o_umax + j] * g
+        s[o_dy + j] = diag[d_uc + j] / p[o_umax + j] * p[P.nn1_output_factor] * (1.0 - g * g)
+
+
+@kernel(inline=True)
+def nn1_off(s, diag, m):
+    """NN1 switched off (use_nn1 false): no U_eq_hat, no error signal."""
+    o_dy = nsmc_s_offsets(m)[11]
+    d_ueq = nsmc_diag_offsets(m)[1]
+    for j in range(m):
+        diag[d_ueq + j] = 0.0
+        s[o_dy + j] = 0.0
+
+
+@kernel(inline=True)
+def control_law(s, tau, diag, m):
+    """U = U_eq_hat + U_c (14)."""
+    do = nsmc_diag_offsets(m)
+    d_ueq, d_uc = do[1], do[2]
+    for j in range(m):
+        tau[j] = diag[d_ueq + j] + diag[d_uc + j]
+
+
+@kernel(inline=True)
+def rate_estimator_record_torque(s, tau, m):
+    """Stabiliser (nn1_step = 'sliding_rate'): the estimator keeps the last two torques."""
+    o_rate = nsmc_s_offsets(m)[8]
+    for j in range(m):
+        est = o_rate + j * RATE_EST_COLS
+        s[est + EST_TAU2] = s[est + EST_TAU1]
+        s[est + EST_TAU1] = tau[j]
+
+
+@kernel(inline=True)
+def nn1_dead_zone(p, s, diag, m):
+    """Stabiliser (nn1_dead_zone): no learning from output j while |U_c,j| < nn1_dead_zone
+    x U_max,j (a dead zone on the error signal)."""
+    o_dy = nsmc_s_offsets(m)[11]
+    o_umax = nsmc_p_offsets(m)[0]
+    d_uc = nsmc_diag_offsets(m)[2]
+    for j in range(m):
+        if abs(diag[d_uc + j]) < p[P.nn1_dead_zone] * p[o_umax + j]:
+            s[o_dy + j] = 0.0
+
+
+@kernel(inline=True)
+def nn1_input_norms(p, s, m):
+    """|Z|^2 and |Y|^2, for the normalised and the sliding-rate steps (0 otherwise; |Y|^2
+    also 0 with per-joint groups, which use each group's own)."""
+    n = 2 * m
+    nz = 2 * n + 1
+    nh = 4 * n + 1
+    so = nsmc_s_offsets(m)
+    o_z, o_y = so[9], so[10]
+    zz = 0.0
+    yy = 0.0
+    if p[P.nn1_normalised] != 0.0 or p[P.nn1_rate_gain] != 0.0:
+        for i in range(nz):
+            zz += s[o_z + i] * s[o_z + i]
+        if p[P.nn1_per_joint] == 0.0:
+            for i in range(nh):
+                yy += s[o_y + i] * s[o_y + i]
+    return zz, yy
+
+
+@kernel(inline=True)
+def nn1_sliding_rate_step(p, s, zz, yy, m):
+    """Stabiliser (nn1_step = 'sliding_rate'): output k's error signal is scaled so that
+    one update moves U_eq_hat,k by at most lam_k Ts U_c,k (first order, g' <= 1/2), with
+    lam_k = nn1_rate_gain x the sliding loop's rate h'(0) G_v,kk K_kk b_k and lam_k Ts <=
+    nn1_rate_cap. NN1's learning is a loop around the sliding loop; linearised, the two
+    ring unless the learning gain stays below the sliding rate, which depends on the
+    joint's inertia (docs/any_manipulator.md)."""
+    n = 2 * m
+    nh = 4 * n + 1
+    Ts = p[P.Ts]
+    mu = p[P.mu]
+    so = nsmc_s_offsets(m)
+    o_wy, o_g, o_k, o_rate, o_y, o_dy = so[1], so[2], so[3], so[8], so[10], so[11]
+    o_kmax = nsmc_p_offsets(m)[5]
+    grouped = p[P.nn1_per_joint] != 0.0
+    for k in range(m):
+        est = o_rate + k * RATE_EST_COLS
+        K_max_kk = p[o_kmax + k * m + k]
+        prior = RATE_EST_PRIOR * K_max_kk * K_max_kk
+        b = s[est + EST_SUM_DA_DTAU] / (s[est + EST_SUM_DTAU2] + prior)
+        if b < 0.0:
+            b = 0.0
+        gain = p[P.nn1_rate_gain] * 0.5 * s[o_g + k * n + m + k] * s[o_k + k * m + k] \
+            * b * Ts
+        if gain > p[P.nn1_rate_cap]:
+            gain = p[P.nn1_rate_cap]
+        w2 = 0.0
+        yk = yy
+        h0, h1 = 0, 4 * n
+        if grouped:  # output k's update direction spans its own units only
+            h0, h1 = k * HIDDEN_PER_JOINT, (k + 1) * HIDDEN_PER_JOINT
+            yk = s[o_y + 4 * n] * s[o_y + 4 * n]
+            for jh in range(h0, h1):
+                yk += s[o_y + jh] * s[o_y + jh]
+        for jh in range(h0, h1):
+            yj = s[o_y + jh]
+            w = s[o_wy + k * nh + jh] * (1.0 - yj * yj)
+            w2 += w * w
+        direction2 = yk + 0.5 * p[P.nn1_hidden_factor] * zz * w2  # |d U_eq_hat,k|^2
+        if direction2 < 1e-12:  # no update direction (no bias, hidden outputs ~0)
+            direction2 = 1e-12
+        s[o_dy + k] *= gain / (mu * 0.25 * direction2)
+
+
+@kernel(inline=True)
+def nn1_leak_rate(p, diag, mu_hidden, m):
+    """Stabiliser (nn1_leak): the leak on every NN1 weight per update, mu sigma
+    (sigma-modification) or mu sigma |U_c / U_max| (e-modification: a leak only while
+    there is an error signal); mu is the hidden layer's step. 0 off."""
+    o_umax = nsmc_p_offsets(m)[0]
+    d_uc = nsmc_diag_offsets(m)[2]
+    leak = p[P.nn1_leak]
+    if leak != 0.0:
+        if p[P.nn1_e_modification] != 0.0:
+            en = 0.0
+            for j in range(m):
+                ratio = diag[d_uc + j] / p[o_umax + j]
+                en += ratio * ratio
+            leak = leak * math.sqrt(en)
+        leak = mu_hidden * leak
+    return leak
+
+
+@kernel(inline=True)
+def nn1_update_hidden(p, s, mu_hidden, leak, m):
+    """Backpropagation to the hidden weights (29)-(30), W_y before its update: dz_j =
+    (sum_k dy_k W_y[k, j]) (1 - Y_j^2) x nn1_hidden_factor, W_z[j, i] += mu dz_j Z_i
+    (less the leak). With per-joint groups a hidden unit answers to its own joint."""
+    n = 2 * m
+    nz = 2 * n + 1
+    nh = 4 * n + 1
+    so = nsmc_s_offsets(m)
+    o_wz, o_wy, o_z, o_y, o_dy = so[0], so[1], so[9], so[10], so[11]
+    grouped = p[P.nn1_per_joint] != 0.0
+    hidden_factor = p[P.nn1_hidden_factor]
+    for jh in range(4 * n):
+        back = 0.0
+        if grouped:
+            k = jh // HIDDEN_PER_JOINT
+            back = s[o_dy + k] * s[o_wy + k * nh + jh]
+        else:
+            for k in range(m):
+                back += s[o_dy + k] * s[o_wy + k * nh + jh]
+        yj = s[o_y + jh]
+        dz = back * (1.0 - yj * yj) * hidden_factor
+        if leak != 0.0:
+            for i in range(nz):
+                w = s[o_wz + jh * nz + i]
+                s[o_wz + jh * nz + i] = w + mu_hidden * dz * s[o_z + i] - leak * w
+        else:
+            for i in range(nz):
+                s[o_wz + jh * nz + i] += mu_hidden * dz * s[o_z + i]
+
+
+@kernel(inline=True)
+def nn1_update_output(p, s, mu_out, leak, m):
+    """The output weights (25): W_y[j, i] += mu dy_j Y_i (less the leak). With per-joint
+    groups output j updates its own units and the bias unit (the others' stay 0), its
+    normalised step over 1 + |its own input|^2."""
+    n = 2 * m
+    nh = 4 * n + 1
+    so = nsmc_s_offsets(m)
+    o_wy, o_y, o_dy = so[1], so[10], so[11]
+    grouped = p[P.nn1_per_joint] != 0.0
+    for j in range(m):
+        if grouped:
+            mu_j = mu_out
+            if p[P.nn1_normalised] != 0.0:
+                yj2 = s[o_y + 4 * n] * s[o_y + 4 * n]
+                for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
+                    yj2 += s[o_y + i] * s[o_y + i]
+                mu_j = p[P.mu] / (1.0 + yj2)
+            for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
+                w = s[o_wy + j * nh + i]
+                s[o_wy + j * nh + i] = w + mu_j * s[o_dy + j] * s[o_y + i] - leak * w
+            w = s[o_wy + j * nh + 4 * n]
+            s[o_wy + j * nh + 4 * n] = w + mu_j * s[o_dy + j] * s[o_y + 4 * n] - leak * w
+        elif leak != 0.0:
+            for i in range(nh):
+                w = s[o_wy + j * nh + i]
+                s[o_wy + j * nh + i] = w + mu_out * s[o_dy + j] * s[o_y + i] - leak * w
+        else:
+            for i in range(nh):
+                s[o_wy + j * nh + i] += mu_out * s[o_dy + j] * s[o_y + i]
+
+
+@kernel(inline=True)
+def nn1_weight_projection(p, s, m):
+    """Stabiliser (nn1_weight_max): every NN1 weight projected onto [-w, w]."""
+    so = nsmc_s_offsets(m)
+    o_wz, o_g = so[0], so[2]
+    wmax = p[P.nn1_weight_max]
+    for i in range(o_wz, o_g):  # W_z and W_y are contiguous, before G
+        w = s[i]
+        s[i] = -wmax if w < -wmax else (wmax if w > wmax else w)
+
+
+@kernel(inline=True)
+def nn1_learning(p, s, diag, m):
+    """NN1's update (25), (29)-(30) with its stabilisers, each a stage: the dead zone on
+    the error signal, the sliding-rate bound, the normalised (NLMS) step mu / (1 +
+    |x|^2) with x each layer's input (Z for the hidden layer, Y for the output layer),
+    the leak, the weight projection."""
+    if p[P.nn1_dead_zone] != 0.0:
+        nn1_dead_zone(p, s, diag, m)
+    zz, yy = nn1_input_norms(p, s, m)
+    mu = p[P.mu]
+    if p[P.nn1_rate_gain] != 0.0 and mu > 0.0:
+        nn1_sliding_rate_step(p, s, zz, yy, m)
+    mu_hidden = mu
+    mu_out = mu
+    if p[P.nn1_normalised] != 0.0:
+        mu_hidden = mu / (1.0 + zz)
+        mu_out = mu / (1.0 + yy)
+    leak = nn1_leak_rate(p, diag, mu_hidden, m)
+    nn1_update_hidden(p, s, mu_hidden, leak, m)
+    nn1_update_output(p, s, mu_out, leak, m)
+    if p[P.nn1_weight_max] > 0.0:
+        nn1_weight_projection(p, s, m)
+
+
+@kernel(inline=True)
+def adaptation_stopped(p, s, m):
+    """The paper's "should be stopped": every position error below adapt_stop_error
+    (0: never)."""
+    o_e = nsmc_s_offsets(m)[12]
+    small = p[P.adapt_stop_error] > 0.0
+    if small:
+        for i in range(m):
+            if abs(s[o_e + i]) >= p[P.adapt_stop_error]:
+                small = False
+    return small
+
+
+@kernel(inline=True)
+def nn2_adapt_G(p, s, diag, m):
+    """dG[j, i] = -g3 S_j E_i - g4 (1 - h(S_j)^2) E_i sum_k U_c,k K[k, j] (41), the g4
+    term inside the boundary layer only (42); x nn2_step_scale, masked, clamped. Reads
+    K before its update."""
+    n = 2 * m
+    so = nsmc_s_offsets(m)
+    o_g, o_k, o_hprev, o_e = so[2], so[3], so[5], so[12]
+    po = nsmc_p_offsets(m)
+    o_gmin, o_gmax, o_gmask = po[2], po[3], po[6]
+    do = nsmc_diag_offsets(m)
+    d_S, d_uc = do[0], do[2]
+    Sb = p[P.boundary_layer]
+    scale = p[P.nn2_step_scale]
+    g3 = p[P.gammas + 2]
+    g4 = p[P.gammas + 3]
+    layer = p[P.boundary_layer_rule] != 0.0
+    for j in range(m):
+        Sj = diag[d_S + j]
+        inside = (not layer) or (-Sb < Sj and Sj < Sb)
+        hj = s[o_hprev + j]  # h(S_j) of this sample
+        back = 0.0
+        for k in range(m):
+            back += diag[d_uc + k] * s[o_k + k * m + j]
+        for i in range(n):
+            ji = j * n + i
+            if p[o_gmask + ji] == 0.0:
+                continue
+            Ei = s[o_e + i]
+            dG = -g3 * Sj * Ei
+            if inside:
+                dG -= g4 * (1.0 - hj * hj) * Ei * back
+            v = s[o_g + ji] + scale * dG
+            lo = p[o_gmin + ji]
+            hi = p[o_gmax + ji]
+            s[o_g + ji] = lo if v < lo else (hi if v > hi else v)
+
+
+@kernel(inline=True)
+def nn2_adapt_K(p, s, diag, m):
+    """dK[j, i] = g1 S_j Int h(S_i) dt - g2 U_c,j h(S_i) (37), the g2 term inside the
+    boundary layer only (38); x nn2_step_scale, masked, clamped."""
+    so = nsmc_s_offsets(m)
+    o_k, o_int, o_hprev = so[3], so[4], so[5]
+    po = nsmc_p_offsets(m)
+    o_kmin, o_kmax, o_kmask = po[4], po[5], po[7]
+    do = nsmc_diag_offsets(m)
+    d_S, d_uc = do[0], do[2]
+    Sb = p[P.boundary_layer]
+    scale = p[P.nn2_step_scale]
+    g1 = p[P.gammas + 0]
+    g2 = p[P.gammas + 1]
+    layer = p[P.boundary_layer_rule] != 0.0
+    for j in range(m):
+        Sj = diag[d_S + j]
+        inside = (not layer) or (-Sb < Sj and Sj < Sb)
+        for i in range(m):
+            ji = j * m + i
+            if p[o_kmask + ji] == 0.0:
+                continue
+            dK = g1 * Sj * s[o_int + i]
+            if inside:
+                dK -= g2 * diag[d_uc + j] * s[o_hprev + i]
+            v = s[o_k + ji] + scale * dK
+            lo = p[o_kmin + ji]
+            hi = p[o_kmax + ji]
+            s[o_k + ji] = lo if v < lo else (hi if v > hi else v)
+
+
+@kernel
+def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
+    """One sample of NSMC: steps 2-6 of the algorithm (Sec. 4.1), stage by stage."""
+    use_nn1 = p[P.use_nn1] != 0.0
+    sliding_rate = p[P.nn1_rate_gain] != 0.0
+    state_error(s, q, dq, qd, dqd, m)                        # (5)
+    sliding_surface(s, diag, m)                              # (6)
+    if sliding_rate:
+        rate_estimator_observe(p, s, dq, m)                  # stabiliser
+    if p[P.gain_backoff] != 0.0:
+        sample_rate_guard(p, s, diag, m)                     # stabiliser
+    sigmoid_integral(p, s, diag, m)                          # (18), Int h dt of (37)
+    corrective_control(s, diag, m)                           # step 3: (17)
+    if use_nn1:                                              # step 2: (22)-(23), (26)-(28)
+        nn1_input_vector(p, s, q, dq, qd, dqd, m)
+        nn1_hidden_layer(p, s, m)
+        nn1_output_layer(p, s, diag, m)
+    else:
+        nn1_off(s, diag, m)
+    control_law(s, tau, diag, m)                             # step 4: (14)
+    if sliding_rate:
+        rate_estimator_record_torque(s, tau, m)              # stabiliser
+    if use_nn1 and p[P.learn_nn1] != 0.0:
+        nn1_learning(p, s, diag, m)                          # step 5: (25), (29)-(30)
+    if p[P.adapt_nn2] != 0.0 and not adaptation_stopped(p, s, m):
+        nn2_adapt_G(p, s, diag, m)                           # step 6: (41)/(42), then
+        nn2_adapt_K(p, s, diag, m)                           # (37)/(38)
+
+
 @kernel
 def nsmc_fast_step(p, s, q, dq, qd, dqd, tau, diag):
-    m = int(p[NP_M])
+    m = int(p[P.n_joints])
     if len(q) != m or len(dq) != m or len(qd) != m or len(dqd) != m:
         raise ValueError("an input's length is not n_joints")  # Controller.step names it
     # A literal m = 2 (the paper's arm) gives LLVM constant trip counts and offsets to
@@ -262,293 +926,12 @@ def nsmc_fast_step(p, s, q, dq, qd, dqd, tau, diag):
 
 
 @kernel
-def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
-    n = 2 * m
-    nz = 2 * n + 1
-    nh = 4 * n + 1
-    o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, _ = nsmc_p_offsets(m)
-    (o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count, o_rate,
-     o_z, o_y, o_dy, o_e, _) = nsmc_s_offsets(m)
-    Ts = p[NP_TS]
-    Sb = p[NP_SB]
-    d_S = 0
-    d_ueq = m
-    d_uc = 2 * m
-    d_g = 3 * m
-    d_k = 3 * m + m * n
-
-    # ---- state error E = X_d - X (5), sliding variables S = G E, U_c = K h(S) (17)
-    for i in range(m):
-        s[o_e + i] = qd[i] - q[i]
-        s[o_e + m + i] = dqd[i] - dq[i]
-    for j in range(m):
-        S = 0.0
-        for i in range(n):
-            S += s[o_g + j * n + i] * s[o_e + i]
-        diag[d_S + j] = S
-    # ---- the sliding-rate step's estimator: the acceleration over the last sample is
-    # the response to the torque of the sample before, so the change of one over the
-    # change of the other is b_j ~ (M^-1)_jj (least squares over the whole run)
-    if p[NP_NN1_RATE] != 0.0:
-        for j in range(m):
-            r = o_rate + j * RATE_EST_COLS
-            acc = (dq[j] - s[r]) / Ts
-            if s[r + 6] >= 3.0:  # an acceleration and two torques of its own before
-                da = acc - s[r + 1]
-                dt = s[r + 2] - s[r + 3]
-                s[r + 4] += da * dt
-                s[r + 5] += dt * dt
-            s[r] = dq[j]
-            s[r + 1] = acc
-            s[r + 6] += 1.0
-    # ---- sample-rate guard: S_j crossed the whole boundary layer in one sample, the
-    # signature of a sampled loop gain above 2; joint j's K and NN1 output weights shrink
-    if p[NP_GUARD] != 0.0:
-        for i in range(m):
-            Sp = s[o_sprev + i]
-            Si = diag[d_S + i]
-            L = p[NP_GUARD_LEVEL]
-            if Si * Sp < 0.0 and abs(Sp) >= L and abs(Si) >= L:
-                idx = i * m + i
-                v = p[NP_GUARD] * s[o_k + idx]
-                lo = p[NP_GUARD_FLOOR] * p[o_kmax + idx]
-                s[o_k + idx] = lo if v < lo else v
-                for ih in range(nh):
-                    s[o_wy + i * nh + ih] *= p[NP_GUARD]
-    # ---- NN2: integral of h(S_i) (discretisation, leak and reset are named options);
-    # h(S_i) is computed once here and kept in the h_prev slot for U_c and adaptation
-    for i in range(m):
-        hS = shifted_sigmoid(diag[d_S + i])
-        if p[NP_INT_RESET] != 0.0 and abs(s[o_sprev + i]) >= Sb and abs(diag[d_S + i]) < Sb:
-            s[o_int + i] = 0.0
-        if p[NP_INT_LEAK] != 0.0:
-            s[o_int + i] *= 1.0 - p[NP_INT_LEAK] * Ts
-        if p[NP_INT_MODE] == 1.0 and s[o_count] > 0.0:
-            s[o_int + i] += 0.5 * Ts * (hS + s[o_hprev + i])
-        else:
-            s[o_int + i] += Ts * hS
-        s[o_hprev + i] = hS
-        s[o_sprev + i] = diag[d_S + i]
-    s[o_count] += 1.0
-    for j in range(m):
-        uc = 0.0
-        for i in range(m):
-            uc += s[o_k + j * m + i] * s[o_hprev + i]
-        diag[d_uc + j] = uc
-    # diagnostics: the gains that produced this sample's output (before adaptation)
-    for i in range(m * n):
-        diag[d_g + i] = s[o_g + i]
-    for i in range(m * m):
-        diag[d_k + i] = s[o_k + i]
-
-    # ---- NN1 forward (22)-(23); Z = [X_d; X] / Z_max (plus a bias input if enabled)
-    use_nn1 = p[NP_USE_NN1] != 0.0
-    if use_nn1:
-        for i in range(m):
-            s[o_z + i] = qd[i] / p[o_zmax + i]
-            s[o_z + m + i] = dqd[i] / p[o_zmax + m + i]
-            if p[NP_NN1_DESIRED_ONLY] != 0.0:
-                s[o_z + n + i] = 0.0
-                s[o_z + n + m + i] = 0.0
-            else:
-                s[o_z + n + i] = q[i] / p[o_zmax + n + i]
-                s[o_z + n + m + i] = dq[i] / p[o_zmax + n + m + i]
-        s[o_z + 2 * n] = p[NP_BIAS]
-        for j in range(4 * n):
-            a = 0.0
-            for i in range(nz):
-                a += s[o_wz + j * nz + i] * s[o_z + i]
-            s[o_y + j] = shifted_sigmoid(a)
-        s[o_y + 4 * n] = p[NP_BIAS]
-    grouped = p[NP_NN1_PER_JOINT] != 0.0
-    for j in range(m):
-        if use_nn1:
-            a = 0.0
-            if grouped:  # its own hidden units, then the bias unit
-                for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
-                    a += s[o_wy + j * nh + i] * s[o_y + i]
-                a += s[o_wy + j * nh + 4 * n] * s[o_y + 4 * n]
-            else:
-                for i in range(nh):
-                    a += s[o_wy + j * nh + i] * s[o_y + i]
-            g = shifted_sigmoid(a)
-            diag[d_ueq + j] = p[o_umax + j] * g
-            # dy_j = (U_c,j / U_max,j) g'(Unet_j),  g' = (1 - g^2)/2   (27)-(28)
-            s[o_dy + j] = diag[d_uc + j] / p[o_umax + j] * p[NP_NN1_OUT_FACTOR] * (1.0 - g * g)
-        else:
-            diag[d_ueq + j] = 0.0
-            s[o_dy + j] = 0.0
-    for j in range(m):
-        tau[j] = diag[d_ueq + j] + diag[d_uc + j]  # (14)
-    if p[NP_NN1_RATE] != 0.0:
-        for j in range(m):
-            r = o_rate + j * RATE_EST_COLS
-            s[r + 3] = s[r + 2]
-            s[r + 2] = tau[j]
-
-    # ---- NN1 update (25), (29)-(30): hidden deltas use W_y before its update
-    if use_nn1 and p[NP_LEARN_NN1] != 0.0:
-        mu = p[NP_MU]
-        hf = p[NP_HIDDEN_FACTOR]
-        if p[NP_NN1_DEAD_ZONE] != 0.0:
-            for j in range(m):
-                if abs(diag[d_uc + j]) < p[NP_NN1_DEAD_ZONE] * p[o_umax + j]:
-                    s[o_dy + j] = 0.0
-        zz = 0.0  # |Z|^2 and |Y|^2, for the normalised and the sliding-rate steps
-        yy = 0.0
-        if p[NP_NN1_NORMALISED] != 0.0 or p[NP_NN1_RATE] != 0.0:
-            for i in range(nz):
-                zz += s[o_z + i] * s[o_z + i]
-            if not grouped:  # the groups use their own |Y_j|^2 instead
-                for i in range(nh):
-                    yy += s[o_y + i] * s[o_y + i]
-        if p[NP_NN1_RATE] != 0.0 and mu > 0.0:
-            # per joint, scale the error signal so that the update moves U_eq_hat,k by
-            # at most lam_k Ts U_c,k (first order, g' <= 1/2): lam_k = kappa x the
-            # estimated sliding rate, lam_k Ts capped; q2 is the squared norm of the
-            # update direction of output k (docs/any_manipulator.md)
-            for k in range(m):
-                r = o_rate + k * RATE_EST_COLS
-                kk = p[o_kmax + k * m + k]
-                reg = RATE_EST_PRIOR * kk * kk
-                b = s[r + 4] / (s[r + 5] + reg)
-                if b < 0.0:
-                    b = 0.0
-                gain = p[NP_NN1_RATE] * 0.5 * s[o_g + k * n + m + k] * s[o_k + k * m + k] \
-                    * b * Ts
-                if gain > p[NP_NN1_RATE_CAP]:
-                    gain = p[NP_NN1_RATE_CAP]
-                w2 = 0.0
-                yk = yy
-                h0, h1 = 0, 4 * n
-                if grouped:  # output k's update direction spans its own units only
-                    h0, h1 = k * HIDDEN_PER_JOINT, (k + 1) * HIDDEN_PER_JOINT
-                    yk = s[o_y + 4 * n] * s[o_y + 4 * n]
-                    for jh in range(h0, h1):
-                        yk += s[o_y + jh] * s[o_y + jh]
-                for jh in range(h0, h1):
-                    yj = s[o_y + jh]
-                    w = s[o_wy + k * nh + jh] * (1.0 - yj * yj)
-                    w2 += w * w
-                q2 = yk + 0.5 * hf * zz * w2
-                if q2 < 1e-12:  # no update direction (no bias, hidden outputs ~0)
-                    q2 = 1e-12
-                s[o_dy + k] *= gain / (mu * 0.25 * q2)
-        mu_out = mu
-        if p[NP_NN1_NORMALISED] != 0.0:  # each layer's step over 1 + |its input|^2
-            mu = mu / (1.0 + zz)
-            mu_out = mu_out / (1.0 + yy)
-        leak = p[NP_NN1_LEAK]
-        if leak != 0.0:
-            if p[NP_NN1_EMOD] != 0.0:
-                en = 0.0
-                for j in range(m):
-                    r = diag[d_uc + j] / p[o_umax + j]
-                    en += r * r
-                leak = leak * math.sqrt(en)
-            leak = mu * leak
-        for jh in range(4 * n):
-            back = 0.0
-            if grouped:  # a hidden unit answers to its own joint's output only
-                k = jh // HIDDEN_PER_JOINT
-                back = s[o_dy + k] * s[o_wy + k * nh + jh]
-            else:
-                for k in range(m):
-                    back += s[o_dy + k] * s[o_wy + k * nh + jh]
-            yj = s[o_y + jh]
-            dz = back * (1.0 - yj * yj) * hf
-            if leak != 0.0:
-                for i in range(nz):
-                    w = s[o_wz + jh * nz + i]
-                    s[o_wz + jh * nz + i] = w + mu * dz * s[o_z + i] - leak * w
-            else:
-                for i in range(nz):
-                    s[o_wz + jh * nz + i] += mu * dz * s[o_z + i]
-        for j in range(m):
-            if grouped:  # its own units and the bias unit; the others' weights stay 0
-                mj = mu_out
-                if p[NP_NN1_NORMALISED] != 0.0:  # over 1 + |its own input|^2
-                    yj2 = s[o_y + 4 * n] * s[o_y + 4 * n]
-                    for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
-                        yj2 += s[o_y + i] * s[o_y + i]
-                    mj = p[NP_MU] / (1.0 + yj2)
-                for i in range(j * HIDDEN_PER_JOINT, (j + 1) * HIDDEN_PER_JOINT):
-                    w = s[o_wy + j * nh + i]
-                    s[o_wy + j * nh + i] = w + mj * s[o_dy + j] * s[o_y + i] - leak * w
-                w = s[o_wy + j * nh + 4 * n]
-                s[o_wy + j * nh + 4 * n] = w + mj * s[o_dy + j] * s[o_y + 4 * n] - leak * w
-            elif leak != 0.0:
-                for i in range(nh):
-                    w = s[o_wy + j * nh + i]
-                    s[o_wy + j * nh + i] = w + mu_out * s[o_dy + j] * s[o_y + i] - leak * w
-            else:
-                for i in range(nh):
-                    s[o_wy + j * nh + i] += mu_out * s[o_dy + j] * s[o_y + i]
-        wmax = p[NP_NN1_WEIGHT_MAX]
-        if wmax > 0.0:
-            for i in range(o_wz, o_g):  # W_z and W_y are contiguous, before G
-                w = s[i]
-                s[i] = -wmax if w < -wmax else (wmax if w > wmax else w)
-
-    # ---- NN2 adaptation (37)/(38) for K and (41)/(42) for G, masked and clamped
-    adapt = p[NP_ADAPT_NN2] != 0.0
-    if adapt and p[NP_STOP_ERR] > 0.0:
-        small = True
-        for i in range(m):
-            if abs(s[o_e + i]) >= p[NP_STOP_ERR]:
-                small = False
-        if small:
-            adapt = False
-    if adapt:
-        sc = p[NP_NN2_SCALE]
-        g1 = p[NP_G1]
-        g2 = p[NP_G2]
-        g3 = p[NP_G3]
-        g4 = p[NP_G4]
-        bl = p[NP_BL_RULE] != 0.0
-        # G's update uses K before K's update; both use this sample's S and U_c
-        for j in range(m):
-            Sj = diag[d_S + j]
-            inside = (not bl) or (-Sb < Sj and Sj < Sb)
-            hj = s[o_hprev + j]  # h(S_j) of this sample
-            back = 0.0
-            for k in range(m):
-                back += diag[d_uc + k] * s[o_k + k * m + j]
-            for i in range(n):
-                idx = j * n + i
-                if p[o_gmask + idx] == 0.0:
-                    continue
-                Ei = s[o_e + i]
-                dG = -g3 * Sj * Ei
-                if inside:
-                    dG -= g4 * (1.0 - hj * hj) * Ei * back
-                v = s[o_g + idx] + sc * dG
-                lo = p[o_gmin + idx]
-                hi = p[o_gmax + idx]
-                s[o_g + idx] = lo if v < lo else (hi if v > hi else v)
-        for j in range(m):
-            Sj = diag[d_S + j]
-            inside = (not bl) or (-Sb < Sj and Sj < Sb)
-            for i in range(m):
-                idx = j * m + i
-                if p[o_kmask + idx] == 0.0:
-                    continue
-                dK = g1 * Sj * s[o_int + i]
-                if inside:
-                    dK -= g2 * diag[d_uc + j] * s[o_hprev + i]
-                v = s[o_k + idx] + sc * dK
-                lo = p[o_kmin + idx]
-                hi = p[o_kmax + idx]
-                s[o_k + idx] = lo if v < lo else (hi if v > hi else v)
-
-
-@kernel
 def nsmc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
     """The uniform-signature entry of the compiled loops (t, q_d'' and the model unused):
     the body of nsmc_fast_step rather than a call of it, as each call level passes every
     array argument's full descriptor (measured: 13.5 -> 12.4 ms for a 20 s closed loop,
     ~0.1 us per sample)."""
-    m = int(p[NP_M])
+    m = int(p[P.n_joints])
     if m == 2:
         nsmc_core(p, s, q, dq, qd, dqd, tau, diag, 2)
     else:
@@ -561,115 +944,19 @@ def nsmc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
 class NSMC(Controller):
     """Neuro sliding mode controller for m joints.
 
-    Parameters
-    ----------
-    n_joints : int
-        Number of joints m (n = 2m states).
-    Ts : float
-        Sample time, s (used by the h(S) integral and by ``nn2_increments="rate"``).
-    mu : float
-        NN1 learning rate (25), (29).
-    gammas : 4 floats
-        NN2 rates [g1, g2, g3, g4] of (37), (41).
-    G_init, G_min, G_max : array (m, 2m)
-        Sliding-surface slopes, initial value and limits; S = G E, E = X_d - X.
-    K_init, K_min, K_max : array (m, m)
-        Corrective gain, initial value and limits, N m.
-    U_max : array (m,)
-        NN1 output scale: maximum available torque per joint, N m (23).
-    input_max : array (4m,) or pair
-        Normalising maxima of Z = [q_d, q_d', q, q'] (rad, rad/s).
-    boundary_layer : float
-        S_b of (38), (42).
-    nn2_increments, integral, integral_leak, integral_reset, nn1_derivative, nn1_bias,
-    adapt_stop_error : see module docstring.
-    boundary_layer_rule : bool
-        True: (38), (42); False: (37), (41) everywhere (no boundary layer).
-    use_nn1, learn_nn1, adapt_nn2 : bool
-        Switch NN1's output, NN1's learning and NN2's adaptation on or off.
-        ``use_nn1=False, adapt_nn2=False`` is the model-free fixed-gain SMC
-        U = K h(G E).
-    weight_init : float
-        NN1 weights start uniform in [-weight_init, weight_init] from the seed.
-    nn1_step, nn1_leak, nn1_leak_rule, nn1_dead_zone, nn1_weight_max, nn1_inputs,
-    nn1_rate_gain, nn1_rate_cap, nn1_hidden : see module docstring (NN1 stabilisers; off
-        by default).
-    gain_backoff, gain_backoff_floor : see module docstring (the sample-rate guard; off
-        by default).
+    Every keyword is a row of :data:`HYPERPARAMETERS` (its default, what it allows, its
+    meaning; docs/configuration.md lists them); they are stored as given and checked at
+    :meth:`reset`. ``use_nn1=False, adapt_nn2=False`` is the model-free fixed-gain SMC
+    U = K h(G E).
     """
 
     name = "nsmc"
-    # hyperparameters, stored as given by _store (array-likes are validated in _build)
-    Ts: float
-    mu: float
-    gammas: Any
-    G_init: Any
-    G_min: Any
-    G_max: Any
-    K_init: Any
-    K_min: Any
-    K_max: Any
-    U_max: Any
-    input_max: Any
-    boundary_layer: float
-    nn2_increments: str
-    integral: str
-    integral_leak: float
-    integral_reset: bool
-    nn1_derivative: str
-    nn1_bias: bool
-    adapt_stop_error: float
-    boundary_layer_rule: bool
-    use_nn1: bool
-    learn_nn1: bool
-    adapt_nn2: bool
-    weight_init: float
-    nn1_step: str
-    nn1_leak: float
-    nn1_leak_rule: str
-    nn1_dead_zone: float
-    nn1_weight_max: float
-    nn1_inputs: str
-    gain_backoff: float
-    gain_backoff_floor: float
-    gain_backoff_level: float
-    nn1_rate_gain: float
-    nn1_rate_cap: float
-    nn1_hidden: str
+    hyperparameters = HYPERPARAMETERS
 
-    def __init__(
-        self, *, n_joints: int = 2, Ts: float = PAPER_TS, mu: float = PAPER_MU,
-        gammas: Any = PAPER_GAMMAS, G_init: Any = PAPER_G_INIT, G_min: Any = PAPER_G_MIN,
-        G_max: Any = PAPER_G_MAX, K_init: Any = PAPER_K_INIT, K_min: Any = PAPER_K_MIN,
-        K_max: Any = PAPER_K_MAX, U_max: Any = (500.0, 200.0),
-        input_max: Any = (np.pi, 5.0), boundary_layer: float = 0.5,
-        nn2_increments: str = "per_sample", integral: str = "rectangle",
-        integral_leak: float = 0.0, integral_reset: bool = False,
-        nn1_derivative: str = "printed", nn1_bias: bool = False,
-        adapt_stop_error: float = 1e-3, boundary_layer_rule: bool = True,
-        use_nn1: bool = True, learn_nn1: bool = True, adapt_nn2: bool = True,
-        weight_init: float = 0.01, nn1_step: str = "plain", nn1_leak: float = 0.0,
-        nn1_leak_rule: str = "sigma", nn1_dead_zone: float = 0.0,
-        nn1_weight_max: float = math.inf, nn1_inputs: str = "desired_and_state",
-        gain_backoff: float = 0.0, gain_backoff_floor: float = 1e-3,
-        gain_backoff_level: float = 2.0, nn1_rate_gain: float = 0.7,
-        nn1_rate_cap: float = 0.05, nn1_hidden: str = "shared",
-    ) -> None:
-        self._store(
-            n_joints=n_joints, Ts=Ts, mu=mu, gammas=gammas, G_init=G_init, G_min=G_min,
-            G_max=G_max, K_init=K_init, K_min=K_min, K_max=K_max, U_max=U_max,
-            input_max=input_max, boundary_layer=boundary_layer,
-            nn2_increments=nn2_increments, integral=integral, integral_leak=integral_leak,
-            integral_reset=integral_reset, nn1_derivative=nn1_derivative,
-            nn1_bias=nn1_bias, adapt_stop_error=adapt_stop_error,
-            boundary_layer_rule=boundary_layer_rule, use_nn1=use_nn1,
-            learn_nn1=learn_nn1, adapt_nn2=adapt_nn2, weight_init=weight_init,
-            nn1_step=nn1_step, nn1_leak=nn1_leak, nn1_leak_rule=nn1_leak_rule,
-            nn1_dead_zone=nn1_dead_zone, nn1_weight_max=nn1_weight_max,
-            nn1_inputs=nn1_inputs, gain_backoff=gain_backoff,
-            gain_backoff_floor=gain_backoff_floor, gain_backoff_level=gain_backoff_level,
-            nn1_rate_gain=nn1_rate_gain, nn1_rate_cap=nn1_rate_cap, nn1_hidden=nn1_hidden,
-        )
+    def __init__(self, **hyperparameters: Any) -> None:
+        self._store(**HYPERPARAMETERS.given(hyperparameters))
+
+    __init__.__signature__ = HYPERPARAMETERS.signature()  # type: ignore[attr-defined]
 
     # --- presets ---------------------------------------------------------------------
     @classmethod
@@ -741,157 +1028,27 @@ class NSMC(Controller):
 
     # --- build -----------------------------------------------------------------------
     def _validated(self) -> dict[str, Any]:
-        """Every hyperparameter checked (ConfigError naming ``nsmc.<name>``); the arrays
-        and numbers as floats."""
-        m = self.n_joints
-        if not (isinstance(m, int | np.integer) and not isinstance(m, bool) and m >= 1):
-            raise ConfigError("nsmc.n_joints", m, "an integer >= 1")
-        m = int(m)
-        n = 2 * m
-        v: dict[str, Any] = {}
-        for name, shp in (("G_init", (m, n)), ("G_min", (m, n)), ("G_max", (m, n)),
-                          ("K_init", (m, m)), ("K_min", (m, m)), ("K_max", (m, m)),
-                          ("U_max", (m,)), ("gammas", (4,))):
-            v[name] = as_matrix(f"nsmc.{name}", getattr(self, name), shp)
-        # input_max: a (position, velocity) pair for every joint, or all 2n = 4m maxima
-        try:
-            pos, vel = as_matrix("nsmc.input_max", self.input_max, (2,))
-            v["input_max"] = np.concatenate([np.full(m, pos), np.full(m, vel)] * 2)
-        except ConfigError:
-            try:
-                v["input_max"] = as_matrix("nsmc.input_max", self.input_max, (2 * n,))
-            except ConfigError:
-                raise ConfigError("nsmc.input_max", self.input_max,
-                                  f"a pair (rad, rad/s) or {2 * n} finite numbers") from None
-        if np.any(v["input_max"] <= 0):
-            raise ConfigError("nsmc.input_max", self.input_max, "numbers > 0")
-        if np.any(v["U_max"] <= 0):
-            raise ConfigError("nsmc.U_max", self.U_max, "numbers > 0 (N m)")
-        if np.any(v["gammas"] < 0):
-            raise ConfigError("nsmc.gammas", self.gammas, "four numbers >= 0")
-        for X in ("G", "K"):
-            lo, hi, x0 = v[f"{X}_min"], v[f"{X}_max"], v[f"{X}_init"]
-            if np.any(lo > hi):
-                raise ConfigError(f"nsmc.{X}_min", lo.tolist(), f"<= {X}_max elementwise")
-            if np.any(x0 < lo) or np.any(x0 > hi):
-                raise ConfigError(f"nsmc.{X}_init", x0.tolist(),
-                                  f"within [{X}_min, {X}_max] elementwise")
-        Gv = v["G_init"][:, m:]
-        if np.any(np.diag(Gv) <= 0) or np.any(np.diag(v["G_min"][:, m:]) <= 0):
-            raise ConfigError("nsmc.G_min", v["G_min"].tolist(),
-                              "velocity coefficients G[j, m+j] > 0 (S_j must contain e_j')")
-        for name, allowed in (("nn2_increments", NN2_INCREMENTS), ("integral", INTEGRALS),
-                              ("nn1_derivative", NN1_DERIVATIVES), ("nn1_step", NN1_STEPS),
-                              ("nn1_leak_rule", NN1_LEAK_RULES), ("nn1_inputs", NN1_INPUTS),
-                              ("nn1_hidden", NN1_HIDDEN)):
-            x = getattr(self, name)
-            if not (isinstance(x, str) and x in allowed):
-                raise ConfigError(f"nsmc.{name}", x, f"one of {allowed}")
-        for name in ("integral_reset", "nn1_bias", "boundary_layer_rule", "use_nn1",
-                     "learn_nn1", "adapt_nn2"):
-            x = getattr(self, name)
-            if not isinstance(x, bool | np.bool_):
-                raise ConfigError(f"nsmc.{name}", x, "true or false")
-        for name in ("Ts", "boundary_layer"):
-            v[name] = x = float(as_matrix(f"nsmc.{name}", getattr(self, name), ()))
-            if not x > 0:
-                raise ConfigError(f"nsmc.{name}", x, "a number > 0")
-        for name in ("mu", "integral_leak", "adapt_stop_error", "weight_init", "nn1_leak"):
-            v[name] = x = float(as_matrix(f"nsmc.{name}", getattr(self, name), ()))
-            if not x >= 0:
-                raise ConfigError(f"nsmc.{name}", x, "a number >= 0")
-        x = self.nn1_dead_zone
-        try:
-            v["nn1_dead_zone"] = float(x)
-        except (TypeError, ValueError):
-            v["nn1_dead_zone"] = math.nan
-        if isinstance(x, bool) or not 0.0 <= v["nn1_dead_zone"] < 1.0:
-            raise ConfigError("nsmc.nn1_dead_zone", x, "a number in [0, 1) (fraction of U_max)")
-        for key, ok, what in (
-                ("gain_backoff", lambda x: x == 0.0 or 0.0 < x < 1.0,
-                 "0 (off) or a factor in (0, 1)"),
-                ("gain_backoff_floor", lambda x: 0.0 < x <= 1.0,
-                 "a fraction of K_max in (0, 1]"),
-                ("gain_backoff_level", lambda x: 0.0 < x < math.inf, "a level > 0 of S"),
-                ("nn1_rate_gain", lambda x: 0.0 < x < math.inf,
-                 "a factor > 0 on the estimated sliding rate"),
-                ("nn1_rate_cap", lambda x: 0.0 < x <= 1.0,
-                 "a learning gain per sample in (0, 1]")):
-            x = getattr(self, key)
-            try:
-                v[key] = float(x)
-            except (TypeError, ValueError):
-                v[key] = math.nan
-            if isinstance(x, bool) or not ok(v[key]):
-                raise ConfigError(f"nsmc.{key}", x, what)
-        if self.nn1_step == "sliding_rate" and np.any(np.diag(v["K_max"]) <= 0):
-            raise ConfigError("nsmc.K_max", v["K_max"].tolist(), "a diagonal > 0 with "
-                              "nn1_step = 'sliding_rate' (it scales the estimator's prior)")
-        x = self.nn1_weight_max
-        try:
-            v["nn1_weight_max"] = float(x)
-        except (TypeError, ValueError):
-            v["nn1_weight_max"] = math.nan
-        if isinstance(x, bool) or not v["nn1_weight_max"] > 0.0:
-            raise ConfigError("nsmc.nn1_weight_max", x, "a number > 0 (inf: no projection)")
+        """Every hyperparameter checked by its row of the table (ConfigError naming
+        ``nsmc.<name>``) and against the others; the arrays and numbers as floats."""
+        v = HYPERPARAMETERS.validate(self.get_params())
+        _relations(v)
         return v
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         v = self._validated()
-        m = int(self.n_joints)
+        m = v["n_joints"]
         n = 2 * m
-        o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, p_end = \
-            nsmc_p_offsets(m)
-        p = np.zeros(p_end)
-        p[NP_M] = m
-        p[NP_MU] = self.mu
-        p[NP_G1:NP_G4 + 1] = v["gammas"]
-        p[NP_SB] = self.boundary_layer
-        p[NP_NN2_SCALE] = 1.0 if self.nn2_increments == "per_sample" else self.Ts
-        p[NP_HIDDEN_FACTOR] = 1.0 if self.nn1_derivative == "printed" else 0.5
-        p[NP_NN1_OUT_FACTOR] = 0.5
-        p[NP_BIAS] = float(bool(self.nn1_bias))
-        p[NP_INT_MODE] = INTEGRALS.index(self.integral)
-        p[NP_INT_LEAK] = self.integral_leak
-        p[NP_INT_RESET] = float(bool(self.integral_reset))
-        p[NP_STOP_ERR] = self.adapt_stop_error
-        p[NP_TS] = self.Ts
-        p[NP_LEARN_NN1] = float(bool(self.learn_nn1))
-        p[NP_USE_NN1] = float(bool(self.use_nn1))
-        p[NP_ADAPT_NN2] = float(bool(self.adapt_nn2))
-        p[NP_BL_RULE] = float(bool(self.boundary_layer_rule))
-        p[NP_NN1_NORMALISED] = float(self.nn1_step == "normalised")
-        p[NP_NN1_LEAK] = v["nn1_leak"]
-        p[NP_NN1_EMOD] = float(self.nn1_leak_rule == "e")
-        p[NP_NN1_DEAD_ZONE] = v["nn1_dead_zone"]
-        w = v["nn1_weight_max"]
-        p[NP_NN1_WEIGHT_MAX] = w if math.isfinite(w) else 0.0
-        p[NP_NN1_DESIRED_ONLY] = float(self.nn1_inputs == "desired")
-        p[NP_GUARD] = v["gain_backoff"]
-        p[NP_GUARD_FLOOR] = v["gain_backoff_floor"] if v["gain_backoff"] else 0.0
-        p[NP_GUARD_LEVEL] = v["gain_backoff_level"] if v["gain_backoff"] else 0.0
-        rate = self.nn1_step == "sliding_rate"
-        p[NP_NN1_RATE] = v["nn1_rate_gain"] if rate else 0.0
-        p[NP_NN1_RATE_CAP] = v["nn1_rate_cap"] if rate else 0.0
-        p[NP_NN1_PER_JOINT] = float(self.nn1_hidden == "per_joint")
-        p[o_umax:o_umax + m] = v["U_max"]
-        p[o_zmax:o_zmax + 2 * n] = v["input_max"]
-        p[o_gmin:o_gmin + m * n] = v["G_min"].ravel()
-        p[o_gmax:o_gmax + m * n] = v["G_max"].ravel()
-        p[o_kmin:o_kmin + m * m] = v["K_min"].ravel()
-        p[o_kmax:o_kmax + m * m] = v["K_max"].ravel()
-        p[o_gmask:o_gmask + m * n] = (v["G_min"] != v["G_max"]).ravel()
-        p[o_kmask:o_kmask + m * m] = (v["K_min"] != v["K_max"]).ravel()
+        p = param_layout(m).pack(v)
 
         layout = self.state_layout()
         s = np.zeros(layout.size)
         rng = np.random.default_rng(seed)
-        a = self.weight_init
+        a = v["weight_init"]
         views = layout.views(s)
         # drawn in this order from the seed: W_z, then W_y
         views["W_z"][...] = rng.uniform(-a, a, views["W_z"].size).reshape(views["W_z"].shape)
         views["W_y"][...] = rng.uniform(-a, a, views["W_y"].size).reshape(views["W_y"].shape)
-        if self.nn1_hidden == "per_joint":  # output j keeps its own units and the bias
+        if v["nn1_hidden"] == "per_joint":  # output j keeps its own units and the bias
             views["W_y"][:, :4 * n][_off_group(m)] = 0.0
         views["G"][...] = v["G_init"]
         views["K"][...] = v["K_init"]
@@ -904,7 +1061,8 @@ class NSMC(Controller):
         output would jump at the warm start."""
         m = int(self.n_joints)
         h = HIDDEN_PER_JOINT * m  # the hidden units; the bias unit is column h
-        wy = state.get("W_y") if self.nn1_hidden == "per_joint" else None
+        per_joint = self.get_params()["nn1_hidden"] == "per_joint"
+        wy = state.get("W_y") if per_joint else None
         if wy is not None and np.shape(wy) == (m, h + 1) \
                 and np.any(np.asarray(wy, float)[:, :h][_off_group(m)] != 0.0):
             raise ConfigError("state.W_y", "nonzero weights outside the joints' hidden "
@@ -924,9 +1082,10 @@ class NSMC(Controller):
     def capabilities(self) -> Capabilities:
         """A sliding variable always; an equivalent-control term only with NN1 on; it
         learns when NN1 learns or NN2 adapts. Never a model (C3)."""
+        h = self.get_params()
         return Capabilities(needs_model=False, sliding_variable=True,
-                            equivalent_control=bool(self.use_nn1),
-                            learns=bool(self.use_nn1 and self.learn_nn1) or bool(self.adapt_nn2))
+                            equivalent_control=bool(h["use_nn1"]),
+                            learns=bool(h["use_nn1"] and h["learn_nn1"]) or bool(h["adapt_nn2"]))
 
 
 # --------------------------------------------------------------------------------------

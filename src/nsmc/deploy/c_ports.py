@@ -12,6 +12,7 @@ Adding a controller's export is one C file and one :func:`register_c_port` call 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -82,40 +83,58 @@ def _named(prefix: str, names: tuple[str, ...], values: tuple[int, ...]) -> Cons
 
 
 # --------------------------------------------------------------------------------------
-# NSMC: every header slot the port implements; any other slot must be 0
+# NSMC: the slots its C file reads are the options it implements; any other must be 0
 # --------------------------------------------------------------------------------------
-NSMC_SLOTS = ("NP_M", "NP_MU", "NP_G1", "NP_G2", "NP_G3", "NP_G4", "NP_SB", "NP_NN2_SCALE",
-              "NP_HIDDEN_FACTOR", "NP_BIAS", "NP_INT_MODE", "NP_INT_LEAK", "NP_INT_RESET",
-              "NP_STOP_ERR", "NP_TS", "NP_LEARN_NN1", "NP_USE_NN1", "NP_ADAPT_NN2",
-              "NP_BL_RULE", "NP_NN1_OUT_FACTOR", "NP_NN1_NORMALISED", "NP_NN1_LEAK",
-              "NP_NN1_EMOD", "NP_NN1_DEAD_ZONE", "NP_NN1_WEIGHT_MAX", "NP_GUARD",
-              "NP_GUARD_FLOOR", "NP_GUARD_LEVEL", "NP_NN1_RATE", "NP_NN1_RATE_CAP",
-              "NP_NN1_PER_JOINT")
 NSMC_P_OFFSETS = ("UMAX", "ZMAX", "GMIN", "GMAX", "KMIN", "KMAX", "GMASK", "KMASK", "END")
 NSMC_S_OFFSETS = ("WZ", "WY", "G", "K", "INT", "HPREV", "SPREV", "COUNT", "RATE", "Z", "Y",
                   "DY", "E", "END")
 NSMC_STATE_BLOCKS = ("W_z", "W_y", "G", "K", "int_h", "h_prev", "S_prev", "count",
                      "rate_est", "Z", "Y", "dy", "E")
+NSMC_ESTIMATOR_COLUMNS = ("EST_DQ", "EST_ACC", "EST_TAU1", "EST_TAU2", "EST_SUM_DA_DTAU",
+                          "EST_SUM_DTAU2", "EST_SAMPLES")
+
+
+def template_text(template: str) -> str:
+    """The source of a C port's file in ``nsmc/deploy/c/``."""
+    from importlib.resources import files
+
+    return (files("nsmc.deploy") / "c" / template).read_text(encoding="utf-8")
+
+
+def slots_read(prefix: str, template: str) -> set[str]:
+    """The ``<prefix>*`` macros a C port's file uses: the slots of p it implements."""
+    return set(re.findall(rf"\b{prefix}[A-Z0-9_]+\b", template_text(template)))
 
 
 @register_c_port("nsmc")
 def _nsmc(c: Any, p: np.ndarray, s: np.ndarray) -> Constants:
     m = int(c.n_joints)
-    slots = {k: int(v) for k, v in vars(nsmc).items()
-             if k.startswith("NP_") and k != "NP_HEADER" and isinstance(v, int)}
-    gone = [k for k in NSMC_SLOTS if k not in slots]
-    if gone:
-        raise ConfigError("nsmc.params_", gone, "the parameter slots the C port implements "
-                                                "(nsmc.py no longer declares them)")
-    known = {slots[k] for k in NSMC_SLOTS}
-    by_slot = {v: k for k, v in slots.items()}
-    for i in range(int(nsmc.NP_HEADER)):
-        if i not in known and p[i] != 0.0:
-            name = by_slot.get(i, f"p[{i}]")
-            raise ConfigError(f"nsmc.{name}", float(p[i]),
-                              "0 (off): the C export does not implement this option yet")
-    if p[slots["NP_M"]] != m:
-        raise ConfigError("nsmc.n_joints", float(p[slots["NP_M"]]), f"{m}")
+    macros = nsmc.PARAMS.macros("NP_")
+    header = macros.pop("NP_HEADER")
+    implemented = slots_read("NP_", "nsmc.c.in") - {"NP_HEADER"}
+    unknown = implemented - set(macros)
+    if unknown:
+        raise ConfigError("nsmc.params_", sorted(unknown), "the parameter slots nsmc.py "
+                                                           "declares (PARAMS)")
+    for sl in nsmc.PARAMS.slots:
+        i = nsmc.PARAMS.slot_of(sl.name)
+        if f"NP_{sl.name.upper()}" in implemented or sl.name == "n_joints":
+            continue
+        if np.any(p[i:i + sl.width] != 0.0):
+            rows = [r.name for r in nsmc.HYPERPARAMETERS
+                    if r.slot is not None and sl.name in r.slot.split(", ")]
+            given = c.get_params()
+            name = rows[0] if rows else sl.name
+            raise ConfigError(f"nsmc.{name}", given.get(name, float(p[i])),
+                              "its default (off): the C export does not implement this "
+                              "option yet")
+    spare = [i for i in range(nsmc.PARAMS.slot_of(nsmc.PARAMS.slots[-1].name) + 1, header)
+             if p[i] != 0.0]
+    if spare:
+        raise ConfigError(f"nsmc.p[{spare[0]}]", float(p[spare[0]]),
+                          "0 (a spare slot): the C export does not implement it")
+    if p[macros["NP_N_JOINTS"]] != m:
+        raise ConfigError("nsmc.n_joints", float(p[macros["NP_N_JOINTS"]]), f"{m}")
     if tuple(nsmc.STATE_BLOCKS) != NSMC_STATE_BLOCKS:
         raise ConfigError("nsmc.state_", tuple(nsmc.STATE_BLOCKS),
                           f"the state blocks the C port implements, {NSMC_STATE_BLOCKS}")
@@ -125,8 +144,9 @@ def _nsmc(c: Any, p: np.ndarray, s: np.ndarray) -> Constants:
     if nsmc.HIDDEN_PER_JOINT != 8:  # the C port's literal
         raise ConfigError("nsmc.HIDDEN_PER_JOINT", nsmc.HIDDEN_PER_JOINT,
                           "8, the value the C port implements")
-    out = {k: slots[k] for k in NSMC_SLOTS}
+    out = {k: v for k, v in macros.items() if k in implemented}
     out["RATE_EST_COLS"] = int(nsmc.RATE_EST_COLS)
+    out.update({k: int(getattr(nsmc, k)) for k in NSMC_ESTIMATOR_COLUMNS})
     po = _named("O_", NSMC_P_OFFSETS, _call(nsmc.nsmc_p_offsets, m))
     so = _named("S_", NSMC_S_OFFSETS, _call(nsmc.nsmc_s_offsets, m))
     _length("nsmc", p, po["O_END"])
