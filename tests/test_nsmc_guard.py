@@ -64,7 +64,8 @@ def test_repeated_crossings_stop_at_the_floor():
 def test_off_by_default_and_its_slots_zero():
     a, b = NSMC().reset(0), NSMC(gain_backoff=0.0).reset(0)
     np.testing.assert_array_equal(a.params_, b.params_)
-    assert a.params_[P.gain_backoff] == a.params_[P.gain_backoff_floor] == a.params_[P.gain_backoff_level] == 0.0
+    off = (P.gain_backoff, P.gain_backoff_floor, P.gain_backoff_level)
+    assert all(a.params_[i] == 0.0 for i in off)
     assert NSMC.paper().reset(0).params_[P.gain_backoff] == 0.0  # the faithful form: off
     assert NSMC.recommended().reset(0).params_[P.gain_backoff] == 0.5
 

@@ -8,10 +8,7 @@ import numpy as np
 import pytest
 
 from nsmc.controllers import NSMC
-from nsmc.controllers.nsmc import (
-    P,
-    RATE_EST_PRIOR,
-)
+from nsmc.controllers.nsmc import RATE_EST_PRIOR, P
 from nsmc.errors import ConfigError
 from nsmc.plants import PlantBase
 from nsmc.sim import SimOptions, simulate

@@ -110,7 +110,8 @@ class ParamLayout:
             raise ValueError(f"{starts[-1]} slots do not fit a header of {header}")
         self.header = int(header)
         self.starts = dict(zip((sl.name for sl in self.slots), starts, strict=False))
-        self.index = namedtuple("Slots", list(self.starts))(*self.starts.values())  # type: ignore[misc]
+        self.index: Any = namedtuple("Slots", list(self.starts))(  # type: ignore[misc]
+            **self.starts)
         self.blocks = [(str(n), tuple(int(d) for d in shp), f) for n, shp, f in blocks]
         offsets = [self.header]
         for _, shp, _ in self.blocks:
