@@ -63,16 +63,30 @@ def render() -> str:
           "so the laws with a finite feedback slope hold their sampled loop's gain per "
           "sample (each rule's criterion: docs/identification.md).",
           ""]
+    tables: dict[str, Any] = {}  # class name -> its hyperparameter table, if it has one
     for name, p in presets().items():
         if not (_ours(p.cls) and _ours(p.build)):
+            continue
+        extra = " (+ `nominal_scale`)" if p.needs_model else ""
+        what = (p.description or summary(p.cls)).rstrip(".")
+        table = getattr(p.cls, "hyperparameters", None)
+        if table is not None:
+            tables[p.cls.__name__] = table
+            L += [f"- **`{name}`** ({p.cls.__name__}): {what}{extra}. Keys: the "
+                  f"{p.cls.__name__} table below."]
             continue
         params = inspect.signature(p.cls.__init__).parameters
         keys = [f"`{k}` = {_default(v.default)}" for k, v in params.items()
                 if k not in ("self", "n_joints", "nominal") and v.kind == v.KEYWORD_ONLY]
-        extra = " (+ `nominal_scale`)" if p.needs_model else ""
-        what = (p.description or summary(p.cls)).rstrip(".")
         L += [f"- **`{name}`** ({p.cls.__name__}): {what}{extra}. Keys: "
               + ", ".join(keys) + "."]
+    for cls_name, table in tables.items():
+        L += ["", f"### {cls_name} hyperparameters", "",
+              f"The class's table (`{cls_name}.hyperparameters`), from which its "
+              "constructor, its validation, its parameter vector and its C export's slot "
+              "list are derived. Allowed values are stated for two joints; `slot of p` "
+              "names where the compiled step reads the value (`-`: the initial learned "
+              "state).", "", *table.markdown()]
     L += ["", "## [reference] kind", "", "| kind | keys |", "|---|---|"]
     for kind, ref_keys in REFERENCE_KEYS.items():
         L.append(f"| `{kind}` | {', '.join(f'`{k}`' for k in ref_keys) or '-'} |")
