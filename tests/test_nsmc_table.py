@@ -20,9 +20,9 @@ from nsmc.controllers import NSMC
 from nsmc.controllers.layout import ParamLayout, Slot
 from nsmc.controllers.nsmc import (
     HYPERPARAMETERS,
-    P,
     PARAM_BLOCKS,
     PARAMS,
+    P,
     nsmc_p_offsets,
     param_layout,
 )

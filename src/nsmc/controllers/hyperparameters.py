@@ -23,6 +23,9 @@ import numpy as np
 
 from ..errors import ConfigError
 
+#: the default of a hyperparameter that must be given (a keyword without a default)
+REQUIRED = inspect.Parameter.empty
+
 
 class Constraint(Protocol):
     """What a value must be: ``check`` returns it validated (floats, arrays) or raises
@@ -148,6 +151,21 @@ class Matrix:
 
 
 @dataclass(frozen=True)
+class NominalModel:
+    """A model-based controller's own model of the arm: ``mass_matrix(q)`` and
+    ``bias(q, dq)`` of m joints (kept as given, not copied)."""
+
+    def allowed(self, m: int) -> str:
+        return "a nominal model with mass_matrix(q) and bias(q, dq) of n_joints joints"
+
+    def check(self, field: str, value: Any, m: int) -> Any:
+        from .base import check_nominal
+
+        check_nominal(field.rsplit(".", 1)[0], value, m)
+        return value
+
+
+@dataclass(frozen=True)
 class Hyperparameter:
     """One row of a controller's table.
 
@@ -199,7 +217,8 @@ class HyperparameterTable:
         return [r.name for r in self.rows]
 
     def defaults(self) -> dict[str, Any]:
-        return {r.name: r.default for r in self.rows}
+        """The defaults of the rows that have one."""
+        return {r.name: r.default for r in self.rows if r.default is not REQUIRED}
 
     def signature(self) -> inspect.Signature:
         """``(self, *, name=default, ...)``: the constructor's signature."""
@@ -216,6 +235,10 @@ class HyperparameterTable:
         if unknown:
             raise TypeError(f"{self.controller}() got an unexpected keyword argument "
                             f"{unknown[0]!r}")
+        missing = [r.name for r in self.rows if r.default is REQUIRED and r.name not in kwargs]
+        if missing:
+            raise TypeError(f"{self.controller}() missing a required keyword-only "
+                            f"argument: {missing[0]!r}")
         return {r.name: kwargs.get(r.name, r.default) for r in self.rows}
 
     def validate(self, values: Mapping[str, Any]) -> dict[str, Any]:
@@ -234,7 +257,7 @@ class HyperparameterTable:
         """The table as markdown rows: key, default, allowed (for m joints), slot, doc."""
         lines = ["| key | default | allowed | slot of p | what |", "|---|---|---|---|---|"]
         for r in self.rows:
-            default = repr(r.default)
+            default = "(required)" if r.default is REQUIRED else repr(r.default)
             if len(default) > 40:
                 default = default[:37] + "..."
             allowed = r.constraint.allowed(m).replace("|", "\\|")

@@ -14,26 +14,69 @@ import numpy as np
 
 from ..compiled import kernel
 from ..errors import ConfigError
-from .base import Capabilities, Controller, as_matrix, check_nominal, joint_count, nominal_model
+from .base import Capabilities, Controller, nominal_model
+from .hyperparameters import (
+    REQUIRED,
+    Choice,
+    Hyperparameter,
+    HyperparameterTable,
+    Integer,
+    Matrix,
+    NominalModel,
+    above,
+)
+from .layout import ParamLayout, Slot
 from .paper_values import PAPER_G_INIT, PAPER_K_INIT
 from .registry import register_controller
 from .sliding import equivalent_control_into, surface_into
 from .switching import SWITCHINGS, switch
 
+#: SMC's hyperparameters, in constructor order (the same convention as NSMC's table)
+HYPERPARAMETERS = HyperparameterTable("smc", [
+    Hyperparameter("nominal", REQUIRED, NominalModel(),
+                   "the controller's own model of the arm, for U_eq (15)"),
+    Hyperparameter("n_joints", 2, Integer(1), "number of joints m", "n_joints"),
+    Hyperparameter("G", PAPER_G_INIT, Matrix(lambda m: (m, 2 * m)),
+                   "sliding-surface slopes [Lambda, G_v] (m, 2m), G_v diagonal positive; "
+                   "S = G E", "G"),
+    Hyperparameter("K", PAPER_K_INIT, Matrix(lambda m: (m, m)), "switching gain, N m", "K"),
+    Hyperparameter("switching", "sigmoid", Choice(tuple(SWITCHINGS)),
+                   "U_c's function of S: sign (16), sat(S / phi), or h (17)-(18)",
+                   "switching"),
+    Hyperparameter("phi", 0.5, above(0.0), "boundary-layer width of 'sat'", "phi"),
+])
+#: p: the scalar slots, then G (m x 2m) and K (m x m) from P_HEADER
+PARAMS = ParamLayout([Slot("n_joints"),
+                      Slot("switching", pack=lambda v: float(SWITCHINGS[v["switching"]])),
+                      Slot("phi")], header=3)
+P = PARAMS.index
+P_HEADER = PARAMS.header
 
-# p = [m, switching, phi, G (m x 2m), K (m x m)]
+
+@kernel(inline=True)
+def smc_p_offsets(m):
+    """Offsets in p of G and K, then the total length."""
+    o_g = P_HEADER
+    o_k = o_g + 2 * m * m
+    return o_g, o_k, o_k + m * m
+
+
+def param_layout(m: int) -> ParamLayout:
+    """:data:`PARAMS` with its blocks G and K for m joints."""
+    return PARAMS.with_blocks([("G", (m, 2 * m), None), ("K", (m, m), None)])
+
+
 @kernel
 def smc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
     """U = U_eq + K sw(S), U_eq = M_hat (q_d'' + G_v^-1 G_p e') + h_hat  (15),(19)-(21).
 
     G = [G_p G_v] with G_v diagonal (checked at construction), S = G_p e + G_v e'.
     """
-    m = int(p[0])
+    m = int(p[P.n_joints])
     n = 2 * m
-    sw = int(p[1])
-    phi = p[2]
-    g0 = 3
-    k0 = 3 + m * n
+    sw = int(p[P.switching])
+    phi = p[P.phi]
+    g0, k0, _ = smc_p_offsets(m)
     equivalent_control_into(p, g0, m, dq, dqd, ddqd, M_hat, h_hat, diag)
     surface_into(p, g0, m, q, dq, qd, dqd, diag)
     for j in range(m):
@@ -52,34 +95,19 @@ class SMC(Controller):
     """Classical SMC (14)-(18): U = U_eq + U_c with the nominal-model U_eq (15) and
     U_c = K sign(S) (16), K sat(S/phi) or K h(S) (17)-(18); S = G E.
 
-    Parameters
-    ----------
-    nominal : model
-        The controller's own model of the arm, for U_eq.
-    n_joints : int
-        Number of joints m.
-    G : array (m, 2m)
-        Sliding-surface slopes [Lambda, G_v], G_v diagonal positive.
-    K : array (m, m)
-        Switching gain, N m.
-    switching : {"sign", "sat", "sigmoid"}
-        The corrective term's function of S.
-    phi : float
-        Boundary-layer width of ``"sat"``.
+    Every keyword is a row of :data:`HYPERPARAMETERS` (default, what it allows, its
+    meaning with units); they are stored as given and checked at :meth:`reset`.
     """
 
     needs_model = True
     name = "smc"
+    hyperparameters = HYPERPARAMETERS
     nominal: Any
-    G: Any
-    K: Any
-    switching: str
-    phi: float
 
-    def __init__(self, *, nominal: Any, n_joints: int = 2, G: Any = PAPER_G_INIT,
-                 K: Any = PAPER_K_INIT, switching: str = "sigmoid", phi: float = 0.5) -> None:
-        self._store(nominal=nominal, n_joints=n_joints, G=G, K=K, switching=switching,
-                    phi=phi)
+    def __init__(self, **hyperparameters: Any) -> None:
+        self._store(**HYPERPARAMETERS.given(hyperparameters))
+
+    __init__.__signature__ = HYPERPARAMETERS.signature()  # type: ignore[attr-defined]
 
     @classmethod
     def build_for(cls, plant: Any, Ts: float, /, *, reference: Any = None,
@@ -106,28 +134,21 @@ class SMC(Controller):
         to hold (unchanged)."""
         from .sizing import slope_factor
 
-        if self.switching not in ("sigmoid", "sat"):
+        h = self.get_params()
+        if h["switching"] not in ("sigmoid", "sat"):
             return {}
         m = int(self.n_joints)
-        G = np.asarray(self.G, float).reshape(m, 2 * m)
-        K = np.array(self.K, dtype=float).reshape(m, m)
-        h0 = 0.5 if self.switching == "sigmoid" else 1.0 / float(self.phi)
+        G = np.asarray(h["G"], float).reshape(m, 2 * m)
+        K = np.array(h["K"], dtype=float).reshape(m, m)
+        h0 = 0.5 if h["switching"] == "sigmoid" else 1.0 / float(h["phi"])
         f = slope_factor(np.diag(G[:, m:]) * np.diag(K) * h0, identification, Ts)
         return {"K": K * f[:, None]}
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
-        m = joint_count("smc", self.n_joints)
-        check_nominal("smc", self.nominal, m)
-        G = as_matrix("smc.G", self.G, (m, 2 * m))
-        K = as_matrix("smc.K", self.K, (m, m))
-        Gv = G[:, m:]
+        v = HYPERPARAMETERS.validate(self.get_params())
+        m = v["n_joints"]
+        Gv = v["G"][:, m:]
         if not np.allclose(Gv, np.diag(np.diag(Gv))) or np.any(np.diag(Gv) <= 0):
-            raise ConfigError("smc.G", G.tolist(),
+            raise ConfigError("smc.G", v["G"].tolist(),
                               "velocity block G[:, m:] diagonal with positive entries")
-        if not (isinstance(self.switching, str) and self.switching in SWITCHINGS):
-            raise ConfigError("smc.switching", self.switching, f"one of {tuple(SWITCHINGS)}")
-        phi = float(as_matrix("smc.phi", self.phi, ()))
-        if not phi > 0:
-            raise ConfigError("smc.phi", self.phi, "a number > 0")
-        p = np.concatenate([[m, SWITCHINGS[self.switching], phi], G.ravel(), K.ravel()])
-        return p, np.zeros(1)
+        return param_layout(m).pack(v), np.zeros(1)

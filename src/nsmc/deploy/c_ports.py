@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers import adaptive_smc, fel, nsmc, rbf_smc, slotine_li, super_twisting
+from ..controllers import adaptive_smc, fel, nsmc, rbf_smc, slotine_li, smc, super_twisting
 from ..errors import ConfigError
 
 #: constants for the C file, by macro name
@@ -172,8 +172,9 @@ def _computed_torque(c: Any, p: np.ndarray, s: np.ndarray) -> Constants:
 @register_c_port("smc")
 def _smc(c: Any, p: np.ndarray, s: np.ndarray) -> Constants:
     m = int(c.n_joints)
-    _length("smc", p, 3 + 3 * m * m)  # [m, switching, phi, G (m x 2m), K (m x m)]
-    return {}
+    offsets = _named("SP_O_", ("G", "K", "END"), _call(smc.smc_p_offsets, m))
+    _length("smc", p, offsets["SP_O_END"])
+    return {**smc.PARAMS.macros("SP_"), **offsets}  # its table's layout (smc.py PARAMS)
 
 
 @register_c_port("super_twisting")
