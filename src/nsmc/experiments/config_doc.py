@@ -85,8 +85,8 @@ def render() -> str:
               f"The class's table (`{cls_name}.hyperparameters`), from which its "
               "constructor, its validation, its parameter vector and its C export's slot "
               "list are derived. Allowed values are stated for two joints; `slot of p` "
-              "names where the compiled step reads the value (`-`: the initial learned "
-              "state).", "", *table.markdown()]
+              "names where the compiled step reads the value (`-`: not in it; the initial "
+              "learned state or a model). `n_joints` comes from the plant.", "", *table.markdown()]
     L += ["", "## [reference] kind", "", "| kind | keys |", "|---|---|"]
     for kind, ref_keys in REFERENCE_KEYS.items():
         L.append(f"| `{kind}` | {', '.join(f'`{k}`' for k in ref_keys) or '-'} |")
