@@ -360,7 +360,8 @@ class NSMCWithUnknownSlot(NSMC):
 
 def _unknown_slot() -> int:
     read = slots_read("NP_", "nsmc.c.in")
-    known = {PARAMS.slot_of(sl.name) for sl in PARAMS.slots if f"NP_{sl.name.upper()}" in read}
+    known = {i for sl in PARAMS.slots if f"NP_{sl.name.upper()}" in read
+             for i in range(PARAMS.slot_of(sl.name), PARAMS.slot_of(sl.name) + sl.width)}
     return next(i for i in range(1, PARAMS.header) if i not in known)
 
 
