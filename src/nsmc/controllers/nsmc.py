@@ -32,6 +32,7 @@ The module reads in four parts:
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from typing import Any
 
 import numpy as np
@@ -287,6 +288,8 @@ PARAM_BLOCKS = ("U_max", "input_max", "G_min", "G_max", "K_min", "K_max", "G_ada
 _BLOCK_PACK: dict[str, Any] = {
     "G_adapts": lambda v: v["G_min"] != v["G_max"],
     "K_adapts": lambda v: v["K_min"] != v["K_max"]}
+#: where each block of p starts (nsmc_p_offsets), by name, then its length
+ParamOffsets = namedtuple("ParamOffsets", (*PARAM_BLOCKS, "end"))  # type: ignore[misc]
 
 #: hidden units per joint: NN1 has 4n = 8m hidden units (22), split evenly by joint. Fixed
 #: by the printed layer size, not a tunable: the groups must tile the layer exactly.
@@ -322,7 +325,7 @@ def nsmc_p_offsets(m):
     o_gmask = o_kmax + b[5]
     o_kmask = o_gmask + b[6]
     end = o_kmask + b[7]
-    return o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, end
+    return ParamOffsets(o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, end)
 
 
 def param_layout(m: int) -> ParamLayout:
@@ -349,6 +352,10 @@ RATE_EST_COLS = 7
 RATE_EST_PRIOR = 1e-4
 #: blocks that are vectors (stored with one column in nsmc_state_shapes)
 VECTOR_BLOCKS = ("int_h", "h_prev", "S_prev", "count", "Z", "Y", "dy", "E")
+#: where each block of s starts (nsmc_s_offsets), by name, then its length
+StateOffsets = namedtuple("StateOffsets", (*STATE_BLOCKS, "end"))  # type: ignore[misc]
+#: where each diagnostic starts in diag (the layout of controllers/base.py)
+DiagOffsets = namedtuple("DiagOffsets", ("S", "U_eq", "U_c", "G", "K"))
 
 
 @kernel(inline=True)
@@ -383,14 +390,14 @@ def nsmc_s_offsets(m):
     o_dy = o_y + b[10][0] * b[10][1]
     o_e = o_dy + b[11][0] * b[11][1]
     end = o_e + b[12][0] * b[12][1]
-    return (o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count, o_rate, o_z, o_y, o_dy,
-            o_e, end)
+    return StateOffsets(o_wz, o_wy, o_g, o_k, o_int, o_hprev, o_sprev, o_count, o_rate, o_z,
+                        o_y, o_dy, o_e, end)
 
 
 @kernel(inline=True)
 def nsmc_diag_offsets(m):
     """Offsets in diag (controllers/base.py): S, U_eq_hat, U_c (m each), G, K."""
-    return 0, m, 2 * m, 3 * m, 3 * m + 2 * m * m
+    return DiagOffsets(0, m, 2 * m, 3 * m, 3 * m + 2 * m * m)
 
 
 # --------------------------------------------------------------------------------------
@@ -400,7 +407,7 @@ def nsmc_diag_offsets(m):
 @kernel(inline=True)
 def state_error(s, q, dq, qd, dqd, m):
     """E = X_d - X (5): the position errors, then the velocity errors."""
-    o_e = nsmc_s_offsets(m)[12]
+    o_e = nsmc_s_offsets(m).E
     for i in range(m):
         s[o_e + i] = qd[i] - q[i]
         s[o_e + m + i] = dqd[i] - dq[i]
@@ -411,8 +418,8 @@ def sliding_surface(s, diag, m):
     """S = G E (6), into diag's S."""
     n = 2 * m
     so = nsmc_s_offsets(m)
-    o_g, o_e = so[2], so[12]
-    d_S = nsmc_diag_offsets(m)[0]
+    o_g, o_e = so.G, so.E
+    d_S = nsmc_diag_offsets(m).S
     for j in range(m):
         S = 0.0
         for i in range(n):
@@ -428,7 +435,7 @@ def rate_estimator_observe(p, s, dq, m):
     whole run, without a model (it assumes that torque was applied unsaturated and a q'
     clean enough to difference)."""
     Ts = p[P.Ts]
-    o_rate = nsmc_s_offsets(m)[8]
+    o_rate = nsmc_s_offsets(m).rate_est
     for j in range(m):
         est = o_rate + j * RATE_EST_COLS  # joint j's row of the estimator
         acc = (dq[j] - s[est + EST_DQ]) / Ts
@@ -452,9 +459,9 @@ def sample_rate_guard(p, s, diag, m):
     sensor noise does not trip it; it acts with NN2 off too, before this sample's U_c."""
     nh = 8 * m + 1
     so = nsmc_s_offsets(m)
-    o_wy, o_k, o_sprev = so[1], so[3], so[6]
-    o_kmax = nsmc_p_offsets(m)[5]
-    d_S = nsmc_diag_offsets(m)[0]
+    o_wy, o_k, o_sprev = so.W_y, so.K, so.S_prev
+    o_kmax = nsmc_p_offsets(m).K_max
+    d_S = nsmc_diag_offsets(m).S
     for i in range(m):
         S_before = s[o_sprev + i]
         S_now = diag[d_S + i]
@@ -476,8 +483,8 @@ def sigmoid_integral(p, s, diag, m):
     Ts = p[P.Ts]
     Sb = p[P.boundary_layer]
     so = nsmc_s_offsets(m)
-    o_int, o_hprev, o_sprev, o_count = so[4], so[5], so[6], so[7]
-    d_S = nsmc_diag_offsets(m)[0]
+    o_int, o_hprev, o_sprev, o_count = so.int_h, so.h_prev, so.S_prev, so.count
+    d_S = nsmc_diag_offsets(m).S
     for i in range(m):
         hS = shifted_sigmoid(diag[d_S + i])
         if p[P.integral_reset] != 0.0 and abs(s[o_sprev + i]) >= Sb \
@@ -500,9 +507,9 @@ def corrective_control(s, diag, m):
     output (before adaptation) into diag."""
     n = 2 * m
     so = nsmc_s_offsets(m)
-    o_g, o_k, o_hprev = so[2], so[3], so[5]
+    o_g, o_k, o_hprev = so.G, so.K, so.h_prev
     do = nsmc_diag_offsets(m)
-    d_uc, d_g, d_k = do[2], do[3], do[4]
+    d_uc, d_g, d_k = do.U_c, do.G, do.K
     for j in range(m):
         uc = 0.0
         for i in range(m):
@@ -520,8 +527,8 @@ def nn1_input_vector(p, s, q, dq, qd, dqd, m):
     nn1_inputs = 'desired' the X inputs are held at 0 (Kawato's feedback-error learning:
     a learned feedforward U_eq_hat(X_d), no state feedback of its own)."""
     n = 2 * m
-    o_z = nsmc_s_offsets(m)[9]
-    o_zmax = nsmc_p_offsets(m)[1]
+    o_z = nsmc_s_offsets(m).Z
+    o_zmax = nsmc_p_offsets(m).input_max
     for i in range(m):
         s[o_z + i] = qd[i] / p[o_zmax + i]
         s[o_z + m + i] = dqd[i] / p[o_zmax + m + i]
@@ -540,7 +547,7 @@ def nn1_hidden_layer(p, s, m):
     n = 2 * m
     nz = 2 * n + 1
     so = nsmc_s_offsets(m)
-    o_wz, o_z, o_y = so[0], so[9], so[10]
+    o_wz, o_z, o_y = so.W_z, so.Z, so.Y
     for j in range(4 * n):
         a = 0.0
         for i in range(nz):
@@ -559,10 +566,10 @@ def nn1_output_layer(p, s, diag, m):
     n = 2 * m
     nh = 4 * n + 1
     so = nsmc_s_offsets(m)
-    o_wy, o_y, o_dy = so[1], so[10], so[11]
-    o_umax = nsmc_p_offsets(m)[0]
+    o_wy, o_y, o_dy = so.W_y, so.Y, so.dy
+    o_umax = nsmc_p_offsets(m).U_max
     do = nsmc_diag_offsets(m)
-    d_ueq, d_uc = do[1], do[2]
+    d_ueq, d_uc = do.U_eq, do.U_c
     grouped = p[P.nn1_per_joint] != 0.0
     for j in range(m):
         a = 0.0
@@ -581,8 +588,8 @@ def nn1_output_layer(p, s, diag, m):
 @kernel(inline=True)
 def nn1_off(s, diag, m):
     """NN1 switched off (use_nn1 false): no U_eq_hat, no error signal."""
-    o_dy = nsmc_s_offsets(m)[11]
-    d_ueq = nsmc_diag_offsets(m)[1]
+    o_dy = nsmc_s_offsets(m).dy
+    d_ueq = nsmc_diag_offsets(m).U_eq
     for j in range(m):
         diag[d_ueq + j] = 0.0
         s[o_dy + j] = 0.0
@@ -592,7 +599,7 @@ def nn1_off(s, diag, m):
 def control_law(s, tau, diag, m):
     """U = U_eq_hat + U_c (14)."""
     do = nsmc_diag_offsets(m)
-    d_ueq, d_uc = do[1], do[2]
+    d_ueq, d_uc = do.U_eq, do.U_c
     for j in range(m):
         tau[j] = diag[d_ueq + j] + diag[d_uc + j]
 
@@ -600,7 +607,7 @@ def control_law(s, tau, diag, m):
 @kernel(inline=True)
 def rate_estimator_record_torque(s, tau, m):
     """Stabiliser (nn1_step = 'sliding_rate'): the estimator keeps the last two torques."""
-    o_rate = nsmc_s_offsets(m)[8]
+    o_rate = nsmc_s_offsets(m).rate_est
     for j in range(m):
         est = o_rate + j * RATE_EST_COLS
         s[est + EST_TAU2] = s[est + EST_TAU1]
@@ -611,9 +618,9 @@ def rate_estimator_record_torque(s, tau, m):
 def nn1_dead_zone(p, s, diag, m):
     """Stabiliser (nn1_dead_zone): no learning from output j while |U_c,j| < nn1_dead_zone
     x U_max,j (a dead zone on the error signal)."""
-    o_dy = nsmc_s_offsets(m)[11]
-    o_umax = nsmc_p_offsets(m)[0]
-    d_uc = nsmc_diag_offsets(m)[2]
+    o_dy = nsmc_s_offsets(m).dy
+    o_umax = nsmc_p_offsets(m).U_max
+    d_uc = nsmc_diag_offsets(m).U_c
     for j in range(m):
         if abs(diag[d_uc + j]) < p[P.nn1_dead_zone] * p[o_umax + j]:
             s[o_dy + j] = 0.0
@@ -627,7 +634,7 @@ def nn1_input_norms(p, s, m):
     nz = 2 * n + 1
     nh = 4 * n + 1
     so = nsmc_s_offsets(m)
-    o_z, o_y = so[9], so[10]
+    o_z, o_y = so.Z, so.Y
     zz = 0.0
     yy = 0.0
     if p[P.nn1_normalised] != 0.0 or p[P.nn1_rate_gain] != 0.0:
@@ -652,8 +659,8 @@ def nn1_sliding_rate_step(p, s, zz, yy, m):
     Ts = p[P.Ts]
     mu = p[P.mu]
     so = nsmc_s_offsets(m)
-    o_wy, o_g, o_k, o_rate, o_y, o_dy = so[1], so[2], so[3], so[8], so[10], so[11]
-    o_kmax = nsmc_p_offsets(m)[5]
+    o_wy, o_g, o_k, o_rate, o_y, o_dy = so.W_y, so.G, so.K, so.rate_est, so.Y, so.dy
+    o_kmax = nsmc_p_offsets(m).K_max
     grouped = p[P.nn1_per_joint] != 0.0
     for k in range(m):
         est = o_rate + k * RATE_EST_COLS
@@ -689,8 +696,8 @@ def nn1_leak_rate(p, diag, mu_hidden, m):
     """Stabiliser (nn1_leak): the leak on every NN1 weight per update, mu sigma
     (sigma-modification) or mu sigma |U_c / U_max| (e-modification: a leak only while
     there is an error signal); mu is the hidden layer's step. 0 off."""
-    o_umax = nsmc_p_offsets(m)[0]
-    d_uc = nsmc_diag_offsets(m)[2]
+    o_umax = nsmc_p_offsets(m).U_max
+    d_uc = nsmc_diag_offsets(m).U_c
     leak = p[P.nn1_leak]
     if leak != 0.0:
         if p[P.nn1_e_modification] != 0.0:
@@ -712,7 +719,7 @@ def nn1_update_hidden(p, s, mu_hidden, leak, m):
     nz = 2 * n + 1
     nh = 4 * n + 1
     so = nsmc_s_offsets(m)
-    o_wz, o_wy, o_z, o_y, o_dy = so[0], so[1], so[9], so[10], so[11]
+    o_wz, o_wy, o_z, o_y, o_dy = so.W_z, so.W_y, so.Z, so.Y, so.dy
     grouped = p[P.nn1_per_joint] != 0.0
     hidden_factor = p[P.nn1_hidden_factor]
     for jh in range(4 * n):
@@ -742,7 +749,7 @@ def nn1_update_output(p, s, mu_out, leak, m):
     n = 2 * m
     nh = 4 * n + 1
     so = nsmc_s_offsets(m)
-    o_wy, o_y, o_dy = so[1], so[10], so[11]
+    o_wy, o_y, o_dy = so.W_y, so.Y, so.dy
     grouped = p[P.nn1_per_joint] != 0.0
     for j in range(m):
         if grouped:
@@ -770,7 +777,7 @@ def nn1_update_output(p, s, mu_out, leak, m):
 def nn1_weight_projection(p, s, m):
     """Stabiliser (nn1_weight_max): every NN1 weight projected onto [-w, w]."""
     so = nsmc_s_offsets(m)
-    o_wz, o_g = so[0], so[2]
+    o_wz, o_g = so.W_z, so.G
     wmax = p[P.nn1_weight_max]
     for i in range(o_wz, o_g):  # W_z and W_y are contiguous, before G
         w = s[i]
@@ -805,7 +812,7 @@ def nn1_learning(p, s, diag, m):
 def adaptation_stopped(p, s, m):
     """The paper's "should be stopped": every position error below adapt_stop_error
     (0: never)."""
-    o_e = nsmc_s_offsets(m)[12]
+    o_e = nsmc_s_offsets(m).E
     small = p[P.adapt_stop_error] > 0.0
     if small:
         for i in range(m):
@@ -821,11 +828,11 @@ def nn2_adapt_G(p, s, diag, m):
     K before its update."""
     n = 2 * m
     so = nsmc_s_offsets(m)
-    o_g, o_k, o_hprev, o_e = so[2], so[3], so[5], so[12]
+    o_g, o_k, o_hprev, o_e = so.G, so.K, so.h_prev, so.E
     po = nsmc_p_offsets(m)
-    o_gmin, o_gmax, o_gmask = po[2], po[3], po[6]
+    o_gmin, o_gmax, o_gmask = po.G_min, po.G_max, po.G_adapts
     do = nsmc_diag_offsets(m)
-    d_S, d_uc = do[0], do[2]
+    d_S, d_uc = do.S, do.U_c
     Sb = p[P.boundary_layer]
     scale = p[P.nn2_step_scale]
     g3 = p[P.gammas + 2]
@@ -857,11 +864,11 @@ def nn2_adapt_K(p, s, diag, m):
     """dK[j, i] = g1 S_j Int h(S_i) dt - g2 U_c,j h(S_i) (37), the g2 term inside the
     boundary layer only (38); x nn2_step_scale, masked, clamped."""
     so = nsmc_s_offsets(m)
-    o_k, o_int, o_hprev = so[3], so[4], so[5]
+    o_k, o_int, o_hprev = so.K, so.int_h, so.h_prev
     po = nsmc_p_offsets(m)
-    o_kmin, o_kmax, o_kmask = po[4], po[5], po[7]
+    o_kmin, o_kmax, o_kmask = po.K_min, po.K_max, po.K_adapts
     do = nsmc_diag_offsets(m)
-    d_S, d_uc = do[0], do[2]
+    d_S, d_uc = do.S, do.U_c
     Sb = p[P.boundary_layer]
     scale = p[P.nn2_step_scale]
     g1 = p[P.gammas + 0]
