@@ -892,7 +892,8 @@ def nn2_adapt_K(p, s, diag, m):
 
 @kernel
 def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
-    """One sample of NSMC: steps 2-6 of the algorithm (Sec. 4.1), stage by stage."""
+    """One sample of NSMC: steps 2-6 of the algorithm (Sec. 4.1), stage by stage. U_c
+    (step 3) comes before NN1's output (step 2) because NN1's error signal (27) is U_c."""
     use_nn1 = p[P.use_nn1] != 0.0
     sliding_rate = p[P.nn1_rate_gain] != 0.0
     state_error(s, q, dq, qd, dqd, m)                        # (5)
