@@ -27,7 +27,8 @@ that revision's ``src`` first on ``PYTHONPATH`` (and give it its own
 Without ``--out`` the fingerprints are printed (JSON). ``--parts`` picks some of
 ``reproduce,examples,suite,batch``; ``--keep DIR`` keeps the written outputs (e.g. to
 run another check on ``DIR/reproduce/metrics.json``). ``--compare`` exits 1 if any
-fingerprint differs or is missing from the new file.
+fingerprint differs or is missing from the new file; suite runs are matched by their
+coordinates (their file names also hold a digest of the kernel's source).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import argparse
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -166,9 +168,23 @@ def fingerprint(parts: tuple[str, ...], keep: Path | None = None) -> dict[str, s
     return out
 
 
+#: a suite run's file name ends in a digest of its config, which includes the source
+#: digest of its controller's kernel (an edited kernel is a new run, by design): runs
+#: are compared by their coordinates (arm, scenario, controller, seed)
+_RUN_DIGEST = re.compile(r"^(suite/[^/]+)\.[0-9a-f]{10}(/.*)$")
+
+
+def _by_coordinates(fp: dict[str, str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for k, v in fp.items():
+        if k != META:
+            m = _RUN_DIGEST.match(k)
+            out[m.group(1) + m.group(2) if m else k] = v
+    return out
+
+
 def compare(old: dict[str, str], new: dict[str, str]) -> int:
-    old = {k: v for k, v in old.items() if k != META}
-    new = {k: v for k, v in new.items() if k != META}
+    old, new = _by_coordinates(old), _by_coordinates(new)
     common = sorted(set(old) & set(new))
     differ = [k for k in common if old[k] != new[k]]
     only_old = sorted(set(old) - set(new))
