@@ -35,7 +35,7 @@ import pytest
 
 from nsmc.cli import main as nsmc_main
 from nsmc.controllers import NSMC, PD, SMC, Controller, build_controller
-from nsmc.controllers.nsmc import PARAMS
+from nsmc.controllers.nsmc_kernel import PARAMS
 from nsmc.deploy import CompilerNotFound, export_c, load_compiled
 from nsmc.deploy.c_ports import C_PORTS, slots_read
 from nsmc.deploy.export_c import CFLAGS, render

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from nsmc.controllers import NSMC
-from nsmc.controllers.nsmc import P
+from nsmc.controllers.nsmc_kernel import P
 from nsmc.errors import ConfigError
 
 Z2 = np.zeros(2)

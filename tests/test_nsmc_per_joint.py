@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from nsmc.controllers import NSMC
-from nsmc.controllers.nsmc import HIDDEN_PER_JOINT, P
+from nsmc.controllers.nsmc_kernel import HIDDEN_PER_JOINT, P
 from nsmc.errors import ConfigError
 from nsmc.plants import TwoLinkArm
 from nsmc.sim import SimOptions, simulate

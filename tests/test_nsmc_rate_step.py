@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from nsmc.controllers import NSMC
-from nsmc.controllers.nsmc import RATE_EST_PRIOR, P
+from nsmc.controllers.nsmc_kernel import RATE_EST_PRIOR, P
 from nsmc.errors import ConfigError
 from nsmc.plants import PlantBase
 from nsmc.sim import SimOptions, simulate

@@ -12,12 +12,12 @@ import pytest
 
 from nsmc.controllers import NSMC
 from nsmc.controllers.nsmc import (
-    HIDDEN_PER_JOINT,
     INPUT_MAX_FLOOR,
     K_FRACTION,
     NN1_SCALE_FRACTION,
     faithful_sizing,
 )
+from nsmc.controllers.nsmc_kernel import HIDDEN_PER_JOINT
 from nsmc.controllers.paper_values import PAPER_K_INIT, PAPER_K_MAX, PAPER_K_MIN
 from nsmc.controllers.registry import build_controller
 from nsmc.errors import ConfigError

@@ -18,8 +18,8 @@ import pytest
 
 from nsmc.controllers import NSMC
 from nsmc.controllers.layout import ParamLayout, Slot
-from nsmc.controllers.nsmc import (
-    HYPERPARAMETERS,
+from nsmc.controllers.nsmc import HYPERPARAMETERS
+from nsmc.controllers.nsmc_kernel import (
     PARAM_BLOCKS,
     PARAMS,
     P,

@@ -19,7 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers import adaptive_smc, fel, nsmc, rbf_smc, slotine_li, smc, super_twisting
+from ..controllers import (
+    adaptive_smc,
+    fel,
+    nsmc,
+    nsmc_kernel,
+    rbf_smc,
+    slotine_li,
+    smc,
+    super_twisting,
+)
 from ..errors import ConfigError
 
 #: constants for the C file, by macro name
@@ -109,15 +118,15 @@ def slots_read(prefix: str, template: str) -> set[str]:
 @register_c_port("nsmc")
 def _nsmc(c: Any, p: np.ndarray, s: np.ndarray) -> Constants:
     m = int(c.n_joints)
-    macros = nsmc.PARAMS.macros("NP_")
+    macros = nsmc_kernel.PARAMS.macros("NP_")
     header = macros.pop("NP_HEADER")
     implemented = slots_read("NP_", "nsmc.c.in") - {"NP_HEADER"}
     unknown = implemented - set(macros)
     if unknown:
-        raise ConfigError("nsmc.params_", sorted(unknown), "the parameter slots nsmc.py "
+        raise ConfigError("nsmc.params_", sorted(unknown), "the parameter slots nsmc_kernel.py "
                                                            "declares (PARAMS)")
-    for sl in nsmc.PARAMS.slots:
-        i = nsmc.PARAMS.slot_of(sl.name)
+    for sl in nsmc_kernel.PARAMS.slots:
+        i = nsmc_kernel.PARAMS.slot_of(sl.name)
         if f"NP_{sl.name.upper()}" in implemented or sl.name == "n_joints":
             continue
         if np.any(p[i:i + sl.width] != 0.0):
@@ -128,27 +137,28 @@ def _nsmc(c: Any, p: np.ndarray, s: np.ndarray) -> Constants:
             raise ConfigError(f"nsmc.{name}", given.get(name, float(p[i])),
                               "its default (off): the C export does not implement this "
                               "option yet")
-    spare = [i for i in range(nsmc.PARAMS.slot_of(nsmc.PARAMS.slots[-1].name) + 1, header)
-             if p[i] != 0.0]
+    last = nsmc_kernel.PARAMS.slots[-1]
+    first_spare = nsmc_kernel.PARAMS.slot_of(last.name) + last.width
+    spare = [i for i in range(first_spare, header) if p[i] != 0.0]
     if spare:
         raise ConfigError(f"nsmc.p[{spare[0]}]", float(p[spare[0]]),
                           "0 (a spare slot): the C export does not implement it")
     if p[macros["NP_N_JOINTS"]] != m:
         raise ConfigError("nsmc.n_joints", float(p[macros["NP_N_JOINTS"]]), f"{m}")
-    if tuple(nsmc.STATE_BLOCKS) != NSMC_STATE_BLOCKS:
-        raise ConfigError("nsmc.state_", tuple(nsmc.STATE_BLOCKS),
+    if tuple(nsmc_kernel.STATE_BLOCKS) != NSMC_STATE_BLOCKS:
+        raise ConfigError("nsmc.state_", tuple(nsmc_kernel.STATE_BLOCKS),
                           f"the state blocks the C port implements, {NSMC_STATE_BLOCKS}")
-    if nsmc.RATE_EST_PRIOR != 1e-4:  # the C port's literal
-        raise ConfigError("nsmc.RATE_EST_PRIOR", nsmc.RATE_EST_PRIOR,
+    if nsmc_kernel.RATE_EST_PRIOR != 1e-4:  # the C port's literal
+        raise ConfigError("nsmc_kernel.RATE_EST_PRIOR", nsmc_kernel.RATE_EST_PRIOR,
                           "1e-4, the value the C port implements")
-    if nsmc.HIDDEN_PER_JOINT != 8:  # the C port's literal
-        raise ConfigError("nsmc.HIDDEN_PER_JOINT", nsmc.HIDDEN_PER_JOINT,
+    if nsmc_kernel.HIDDEN_PER_JOINT != 8:  # the C port's literal
+        raise ConfigError("nsmc_kernel.HIDDEN_PER_JOINT", nsmc_kernel.HIDDEN_PER_JOINT,
                           "8, the value the C port implements")
     out = {k: v for k, v in macros.items() if k in implemented}
-    out["RATE_EST_COLS"] = int(nsmc.RATE_EST_COLS)
-    out.update({k: int(getattr(nsmc, k)) for k in NSMC_ESTIMATOR_COLUMNS})
-    po = _named("O_", NSMC_P_OFFSETS, _call(nsmc.nsmc_p_offsets, m))
-    so = _named("S_", NSMC_S_OFFSETS, _call(nsmc.nsmc_s_offsets, m))
+    out["RATE_EST_COLS"] = int(nsmc_kernel.RATE_EST_COLS)
+    out.update({k: int(getattr(nsmc_kernel, k)) for k in NSMC_ESTIMATOR_COLUMNS})
+    po = _named("O_", NSMC_P_OFFSETS, _call(nsmc_kernel.nsmc_p_offsets, m))
+    so = _named("S_", NSMC_S_OFFSETS, _call(nsmc_kernel.nsmc_s_offsets, m))
     _length("nsmc", p, po["O_END"])
     _length("nsmc", s, so["S_END"])
     return {**out, **po, **so}
