@@ -35,6 +35,7 @@ def _when(flag: str, slot: str) -> Any:
 
 
 def _sliding_rate(slot: str) -> Any:
+    """A slot that holds its hyperparameter only with nn1_step = 'sliding_rate'."""
     return lambda v: v[slot] if v["nn1_step"] == "sliding_rate" else 0.0
 
 
