@@ -26,7 +26,8 @@ that revision's ``src`` first on ``PYTHONPATH`` (and give it its own
 
 Without ``--out`` the fingerprints are printed (JSON). ``--parts`` picks some of
 ``reproduce,examples,suite,batch``; ``--keep DIR`` keeps the written outputs (e.g. to
-run another check on ``DIR/reproduce/metrics.json``). ``--compare`` exits 1 if any
+run another check on ``DIR/reproduce/metrics.json``), ``--reuse DIR`` fingerprints such
+kept outputs again without running the commands. ``--compare`` exits 1 if any
 fingerprint differs or is missing from the new file; suite runs are matched by their
 coordinates (their file names also hold a digest of the kernel's source).
 """
@@ -66,7 +67,13 @@ def array_digest(a: np.ndarray) -> str:
     return hashlib.sha256(text + a.tobytes()).hexdigest()[:20]
 
 
+#: False: fingerprint the outputs already in the work folder (``--reuse``)
+RUN = {"commands": True}
+
+
 def _nsmc(*args: str) -> None:
+    if not RUN["commands"]:
+        return
     subprocess.run([sys.executable, "-m", "nsmc.cli", *args, "--no-progress"], check=True,
                    stdout=subprocess.DEVNULL)
 
@@ -110,9 +117,8 @@ def examples(work: Path, out: dict[str, str]) -> None:
             _nsmc("sweep", str(cfg), "--out", str(d), "--scheduler", "synchronous")
             for p in sorted((d / "points").glob("*.json")):
                 doc = json.loads(p.read_text())
-                # a point by its values, not its file name (a hash of the full config)
-                point = json.dumps(doc.get("point", doc["config"].get("sweep")),
-                                   sort_keys=True)
+                # a point by its full config (the file name is a hash of it and the code)
+                point = json.dumps(doc["config"], sort_keys=True)
                 key = hashlib.sha256(point.encode()).hexdigest()[:8]
                 _numbers({k: v for k, v in doc.items() if k != "config"},
                          f"sweep_{cfg.stem}[{key}]", out)
@@ -203,6 +209,8 @@ def main() -> int:
     ap.add_argument("--parts", default=",".join(PARTS),
                     help=f"comma-separated, of {','.join(PARTS)} (default: all)")
     ap.add_argument("--keep", metavar="DIR", help="keep the written outputs in DIR")
+    ap.add_argument("--reuse", metavar="DIR", help="fingerprint the outputs a run with "
+                    "--keep DIR left (the batch is run again)")
     ap.add_argument("--compare", nargs=2, metavar=("OLD", "NEW"))
     a = ap.parse_args()
     if a.compare:
@@ -213,6 +221,9 @@ def main() -> int:
         print(f"--parts: {bad} not among {list(PARTS)}", file=sys.stderr)
         return 2
     keep = Path(a.keep) if a.keep else None
+    if a.reuse:
+        RUN["commands"] = False
+        keep = Path(a.reuse)
     fp = fingerprint(parts, keep)
     text = json.dumps(fp, indent=1, sort_keys=True)
     if a.out:
