@@ -203,21 +203,20 @@ def nsmc_diag_offsets(m):
 # nsmc_core; p's slots are P.<name>, s's blocks at the offsets of nsmc_s_offsets.
 # --------------------------------------------------------------------------------------
 @kernel(inline=True)
-def state_error(s, q, dq, qd, dqd, m):
+def state_error(s, q, dq, qd, dqd, so, m):
     """E = X_d - X (5): the position errors, then the velocity errors."""
-    o_e = nsmc_s_offsets(m).E
+    o_e = so.E
     for i in range(m):
         s[o_e + i] = qd[i] - q[i]
         s[o_e + m + i] = dqd[i] - dq[i]
 
 
 @kernel(inline=True)
-def sliding_surface(s, diag, m):
+def sliding_surface(s, diag, so, do, m):
     """S = G E (6), into diag's S."""
     n = 2 * m
-    so = nsmc_s_offsets(m)
     o_g, o_e = so.G, so.E
-    d_S = nsmc_diag_offsets(m).S
+    d_S = do.S
     for j in range(m):
         S = 0.0
         for i in range(n):
@@ -226,14 +225,14 @@ def sliding_surface(s, diag, m):
 
 
 @kernel(inline=True)
-def rate_estimator_observe(p, s, dq, m):
+def rate_estimator_observe(p, s, dq, so, m):
     """Stabiliser (nn1_step = 'sliding_rate'): b_j ~ (M^-1)_jj by least squares. The
     acceleration measured over the last sample answers the torque commanded the sample
     before, so the change of one over the change of the other estimates b_j over the
     whole run, without a model (it assumes that torque was applied unsaturated and a q'
     clean enough to difference)."""
     Ts = p[P.Ts]
-    o_rate = nsmc_s_offsets(m).rate_est
+    o_rate = so.rate_est
     for j in range(m):
         est = o_rate + j * RATE_EST_COLS  # joint j's row of the estimator
         acc = (dq[j] - s[est + EST_DQ]) / Ts
@@ -248,7 +247,7 @@ def rate_estimator_observe(p, s, dq, m):
 
 
 @kernel(inline=True)
-def sample_rate_guard(p, s, diag, m):
+def sample_rate_guard(p, s, diag, so, po, do, m):
     """Stabiliser (gain_backoff): S_j jumped from beyond +-gain_backoff_level to beyond
     the opposite level in one sample, the signature of a sampled loop gain h'(0) G_v K_jj
     Ts / M_jj above 2 (K sized from tau_max reaches it on a light distal joint): K_jj and
@@ -256,10 +255,9 @@ def sample_rate_guard(p, s, diag, m):
     gain_backoff_floor x K_max,jj. The level stands above the boundary layer so that
     sensor noise does not trip it; it acts with NN2 off too, before this sample's U_c."""
     nh = 8 * m + 1
-    so = nsmc_s_offsets(m)
     o_wy, o_k, o_sprev = so.W_y, so.K, so.S_prev
-    o_kmax = nsmc_p_offsets(m).K_max
-    d_S = nsmc_diag_offsets(m).S
+    o_kmax = po.K_max
+    d_S = do.S
     for i in range(m):
         S_before = s[o_sprev + i]
         S_now = diag[d_S + i]
@@ -274,15 +272,14 @@ def sample_rate_guard(p, s, diag, m):
 
 
 @kernel(inline=True)
-def sigmoid_integral(p, s, diag, m):
+def sigmoid_integral(p, s, diag, so, do, m):
     """h(S_i) (18), kept in h_prev for U_c and NN2, and Int h(S_i) dt of (37): rectangle
     or trapezoid (``integral``), with an optional leak and an optional reset on entering
     the boundary layer; S_i kept in S_prev."""
     Ts = p[P.Ts]
     Sb = p[P.boundary_layer]
-    so = nsmc_s_offsets(m)
     o_int, o_hprev, o_sprev, o_count = so.int_h, so.h_prev, so.S_prev, so.count
-    d_S = nsmc_diag_offsets(m).S
+    d_S = do.S
     for i in range(m):
         hS = shifted_sigmoid(diag[d_S + i])
         if p[P.integral_reset] != 0.0 and abs(s[o_sprev + i]) >= Sb \
@@ -300,13 +297,11 @@ def sigmoid_integral(p, s, diag, m):
 
 
 @kernel(inline=True)
-def corrective_control(s, diag, m):
+def corrective_control(s, diag, so, do, m):
     """U_c = K h(S) (17), into diag's U_c; then the G and K that produced this sample's
     output (before adaptation) into diag."""
     n = 2 * m
-    so = nsmc_s_offsets(m)
     o_g, o_k, o_hprev = so.G, so.K, so.h_prev
-    do = nsmc_diag_offsets(m)
     d_uc, d_g, d_k = do.U_c, do.G, do.K
     for j in range(m):
         uc = 0.0
@@ -320,13 +315,13 @@ def corrective_control(s, diag, m):
 
 
 @kernel(inline=True)
-def nn1_input_vector(p, s, q, dq, qd, dqd, m):
+def nn1_input_vector(p, s, q, dq, qd, dqd, so, po, m):
     """Z = [X_d; X] / Z_max (22), then the bias input (1 with nn1_bias, else 0). With
     nn1_inputs = 'desired' the X inputs are held at 0 (Kawato's feedback-error learning:
     a learned feedforward U_eq_hat(X_d), no state feedback of its own)."""
     n = 2 * m
-    o_z = nsmc_s_offsets(m).Z
-    o_zmax = nsmc_p_offsets(m).input_max
+    o_z = so.Z
+    o_zmax = po.input_max
     for i in range(m):
         s[o_z + i] = qd[i] / p[o_zmax + i]
         s[o_z + m + i] = dqd[i] / p[o_zmax + m + i]
@@ -340,11 +335,10 @@ def nn1_input_vector(p, s, q, dq, qd, dqd, m):
 
 
 @kernel(inline=True)
-def nn1_hidden_layer(p, s, m):
+def nn1_hidden_layer(p, s, so, m):
     """Y = h(W_z Z) (22), then the bias unit."""
     n = 2 * m
     nz = 2 * n + 1
-    so = nsmc_s_offsets(m)
     o_wz, o_z, o_y = so.W_z, so.Z, so.Y
     for j in range(4 * n):
         a = 0.0
@@ -355,7 +349,7 @@ def nn1_hidden_layer(p, s, m):
 
 
 @kernel(inline=True)
-def nn1_output_layer(p, s, diag, m):
+def nn1_output_layer(p, s, diag, so, po, do, m):
     """U_eq_hat = U_max g(W_y Y) (23), into diag's U_eq, and each output's error signal
     dy_j = (U_c,j / U_max,j) g'(Unet_j) (26)-(28), U_c standing for the unknown error of
     U_eq_hat (27). With nn1_hidden = 'per_joint' output j reads only its own group of
@@ -363,10 +357,8 @@ def nn1_output_layer(p, s, diag, m):
     learning moves the units a light joint's output reads."""
     n = 2 * m
     nh = 4 * n + 1
-    so = nsmc_s_offsets(m)
     o_wy, o_y, o_dy = so.W_y, so.Y, so.dy
-    o_umax = nsmc_p_offsets(m).U_max
-    do = nsmc_diag_offsets(m)
+    o_umax = po.U_max
     d_ueq, d_uc = do.U_eq, do.U_c
     grouped = p[P.nn1_per_joint] != 0.0
     for j in range(m):
@@ -384,28 +376,27 @@ def nn1_output_layer(p, s, diag, m):
 
 
 @kernel(inline=True)
-def nn1_off(s, diag, m):
+def nn1_off(s, diag, so, do, m):
     """NN1 switched off (use_nn1 false): no U_eq_hat, no error signal."""
-    o_dy = nsmc_s_offsets(m).dy
-    d_ueq = nsmc_diag_offsets(m).U_eq
+    o_dy = so.dy
+    d_ueq = do.U_eq
     for j in range(m):
         diag[d_ueq + j] = 0.0
         s[o_dy + j] = 0.0
 
 
 @kernel(inline=True)
-def control_law(s, tau, diag, m):
+def control_law(s, tau, diag, do, m):
     """U = U_eq_hat + U_c (14)."""
-    do = nsmc_diag_offsets(m)
     d_ueq, d_uc = do.U_eq, do.U_c
     for j in range(m):
         tau[j] = diag[d_ueq + j] + diag[d_uc + j]
 
 
 @kernel(inline=True)
-def rate_estimator_record_torque(s, tau, m):
+def rate_estimator_record_torque(s, tau, so, m):
     """Stabiliser (nn1_step = 'sliding_rate'): the estimator keeps the last two torques."""
-    o_rate = nsmc_s_offsets(m).rate_est
+    o_rate = so.rate_est
     for j in range(m):
         est = o_rate + j * RATE_EST_COLS
         s[est + EST_TAU2] = s[est + EST_TAU1]
@@ -413,25 +404,24 @@ def rate_estimator_record_torque(s, tau, m):
 
 
 @kernel(inline=True)
-def nn1_dead_zone(p, s, diag, m):
+def nn1_dead_zone(p, s, diag, so, po, do, m):
     """Stabiliser (nn1_dead_zone): no learning from output j while |U_c,j| < nn1_dead_zone
     x U_max,j (a dead zone on the error signal)."""
-    o_dy = nsmc_s_offsets(m).dy
-    o_umax = nsmc_p_offsets(m).U_max
-    d_uc = nsmc_diag_offsets(m).U_c
+    o_dy = so.dy
+    o_umax = po.U_max
+    d_uc = do.U_c
     for j in range(m):
         if abs(diag[d_uc + j]) < p[P.nn1_dead_zone] * p[o_umax + j]:
             s[o_dy + j] = 0.0
 
 
 @kernel(inline=True)
-def nn1_input_norms(p, s, m):
+def nn1_input_norms(p, s, so, m):
     """|Z|^2 and |Y|^2, for the normalised and the sliding-rate steps (0 otherwise; |Y|^2
     also 0 with per-joint groups, which use each group's own)."""
     n = 2 * m
     nz = 2 * n + 1
     nh = 4 * n + 1
-    so = nsmc_s_offsets(m)
     o_z, o_y = so.Z, so.Y
     zz = 0.0
     yy = 0.0
@@ -445,7 +435,7 @@ def nn1_input_norms(p, s, m):
 
 
 @kernel(inline=True)
-def nn1_sliding_rate_step(p, s, zz, yy, m):
+def nn1_sliding_rate_step(p, s, zz, yy, so, po, m):
     """Stabiliser (nn1_step = 'sliding_rate'): output k's error signal is scaled so that
     one update moves U_eq_hat,k by at most lam_k Ts U_c,k (first order, g' <= 1/2), with
     lam_k = nn1_rate_gain x the sliding loop's rate h'(0) G_v,kk K_kk b_k and lam_k Ts <=
@@ -456,9 +446,8 @@ def nn1_sliding_rate_step(p, s, zz, yy, m):
     nh = 4 * n + 1
     Ts = p[P.Ts]
     mu = p[P.mu]
-    so = nsmc_s_offsets(m)
     o_wy, o_g, o_k, o_rate, o_y, o_dy = so.W_y, so.G, so.K, so.rate_est, so.Y, so.dy
-    o_kmax = nsmc_p_offsets(m).K_max
+    o_kmax = po.K_max
     grouped = p[P.nn1_per_joint] != 0.0
     for k in range(m):
         est = o_rate + k * RATE_EST_COLS
@@ -490,12 +479,12 @@ def nn1_sliding_rate_step(p, s, zz, yy, m):
 
 
 @kernel(inline=True)
-def nn1_leak_rate(p, diag, mu_hidden, m):
+def nn1_leak_rate(p, diag, mu_hidden, po, do, m):
     """Stabiliser (nn1_leak): the leak on every NN1 weight per update, mu sigma
     (sigma-modification) or mu sigma |U_c / U_max| (e-modification: a leak only while
     there is an error signal); mu is the hidden layer's step. 0 off."""
-    o_umax = nsmc_p_offsets(m).U_max
-    d_uc = nsmc_diag_offsets(m).U_c
+    o_umax = po.U_max
+    d_uc = do.U_c
     leak = p[P.nn1_leak]
     if leak != 0.0:
         if p[P.nn1_e_modification] != 0.0:
@@ -509,14 +498,13 @@ def nn1_leak_rate(p, diag, mu_hidden, m):
 
 
 @kernel(inline=True)
-def nn1_update_hidden(p, s, mu_hidden, leak, m):
+def nn1_update_hidden(p, s, mu_hidden, leak, so, m):
     """Backpropagation to the hidden weights (29)-(30), W_y before its update: dz_j =
     (sum_k dy_k W_y[k, j]) (1 - Y_j^2) x nn1_hidden_factor, W_z[j, i] += mu dz_j Z_i
     (less the leak). With per-joint groups a hidden unit answers to its own joint."""
     n = 2 * m
     nz = 2 * n + 1
     nh = 4 * n + 1
-    so = nsmc_s_offsets(m)
     o_wz, o_wy, o_z, o_y, o_dy = so.W_z, so.W_y, so.Z, so.Y, so.dy
     grouped = p[P.nn1_per_joint] != 0.0
     hidden_factor = p[P.nn1_hidden_factor]
@@ -540,13 +528,12 @@ def nn1_update_hidden(p, s, mu_hidden, leak, m):
 
 
 @kernel(inline=True)
-def nn1_update_output(p, s, mu_out, leak, m):
+def nn1_update_output(p, s, mu_out, leak, so, m):
     """The output weights (25): W_y[j, i] += mu dy_j Y_i (less the leak). With per-joint
     groups output j updates its own units and the bias unit (the others' stay 0), its
     normalised step over 1 + |its own input|^2."""
     n = 2 * m
     nh = 4 * n + 1
-    so = nsmc_s_offsets(m)
     o_wy, o_y, o_dy = so.W_y, so.Y, so.dy
     grouped = p[P.nn1_per_joint] != 0.0
     for j in range(m):
@@ -572,9 +559,8 @@ def nn1_update_output(p, s, mu_out, leak, m):
 
 
 @kernel(inline=True)
-def nn1_weight_projection(p, s, m):
+def nn1_weight_projection(p, s, so, m):
     """Stabiliser (nn1_weight_max): every NN1 weight projected onto [-w, w]."""
-    so = nsmc_s_offsets(m)
     o_wz, o_g = so.W_z, so.G
     wmax = p[P.nn1_weight_max]
     for i in range(o_wz, o_g):  # W_z and W_y are contiguous, before G
@@ -583,34 +569,34 @@ def nn1_weight_projection(p, s, m):
 
 
 @kernel(inline=True)
-def nn1_learning(p, s, diag, m):
+def nn1_learning(p, s, diag, so, po, do, m):
     """NN1's update (25), (29)-(30) with its stabilisers, each a stage: the dead zone on
     the error signal, the sliding-rate bound, the normalised (NLMS) step mu / (1 +
     |x|^2) with x each layer's input (Z for the hidden layer, Y for the output layer),
     the leak, the weight projection."""
     if p[P.nn1_dead_zone] != 0.0:
-        nn1_dead_zone(p, s, diag, m)
-    zz, yy = nn1_input_norms(p, s, m)
+        nn1_dead_zone(p, s, diag, so, po, do, m)
+    zz, yy = nn1_input_norms(p, s, so, m)
     mu = p[P.mu]
     if p[P.nn1_rate_gain] != 0.0 and mu > 0.0:
-        nn1_sliding_rate_step(p, s, zz, yy, m)
+        nn1_sliding_rate_step(p, s, zz, yy, so, po, m)
     mu_hidden = mu
     mu_out = mu
     if p[P.nn1_normalised] != 0.0:
         mu_hidden = mu / (1.0 + zz)
         mu_out = mu / (1.0 + yy)
-    leak = nn1_leak_rate(p, diag, mu_hidden, m)
-    nn1_update_hidden(p, s, mu_hidden, leak, m)
-    nn1_update_output(p, s, mu_out, leak, m)
+    leak = nn1_leak_rate(p, diag, mu_hidden, po, do, m)
+    nn1_update_hidden(p, s, mu_hidden, leak, so, m)
+    nn1_update_output(p, s, mu_out, leak, so, m)
     if p[P.nn1_weight_max] > 0.0:
-        nn1_weight_projection(p, s, m)
+        nn1_weight_projection(p, s, so, m)
 
 
 @kernel(inline=True)
-def adaptation_stopped(p, s, m):
+def adaptation_stopped(p, s, so, m):
     """The paper's "should be stopped": every position error below adapt_stop_error
     (0: never)."""
-    o_e = nsmc_s_offsets(m).E
+    o_e = so.E
     small = p[P.adapt_stop_error] > 0.0
     if small:
         for i in range(m):
@@ -620,16 +606,13 @@ def adaptation_stopped(p, s, m):
 
 
 @kernel(inline=True)
-def nn2_adapt_G(p, s, diag, m):
+def nn2_adapt_G(p, s, diag, so, po, do, m):
     """dG[j, i] = -g3 S_j E_i - g4 (1 - h(S_j)^2) E_i sum_k U_c,k K[k, j] (41), the g4
     term inside the boundary layer only (42); x nn2_step_scale, masked, clamped. Reads
     K before its update."""
     n = 2 * m
-    so = nsmc_s_offsets(m)
     o_g, o_k, o_hprev, o_e = so.G, so.K, so.h_prev, so.E
-    po = nsmc_p_offsets(m)
     o_gmin, o_gmax, o_gmask = po.G_min, po.G_max, po.G_adapts
-    do = nsmc_diag_offsets(m)
     d_S, d_uc = do.S, do.U_c
     Sb = p[P.boundary_layer]
     scale = p[P.nn2_step_scale]
@@ -658,14 +641,11 @@ def nn2_adapt_G(p, s, diag, m):
 
 
 @kernel(inline=True)
-def nn2_adapt_K(p, s, diag, m):
+def nn2_adapt_K(p, s, diag, so, po, do, m):
     """dK[j, i] = g1 S_j Int h(S_i) dt - g2 U_c,j h(S_i) (37), the g2 term inside the
     boundary layer only (38); x nn2_step_scale, masked, clamped."""
-    so = nsmc_s_offsets(m)
     o_k, o_int, o_hprev = so.K, so.int_h, so.h_prev
-    po = nsmc_p_offsets(m)
     o_kmin, o_kmax, o_kmask = po.K_min, po.K_max, po.K_adapts
-    do = nsmc_diag_offsets(m)
     d_S, d_uc = do.S, do.U_c
     Sb = p[P.boundary_layer]
     scale = p[P.nn2_step_scale]
@@ -692,30 +672,33 @@ def nn2_adapt_K(p, s, diag, m):
 def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
     """One sample of NSMC: steps 2-6 of the algorithm (Sec. 4.1), stage by stage. U_c
     (step 3) comes before NN1's output (step 2) because NN1's error signal (27) is U_c."""
+    so = nsmc_s_offsets(m)
+    po = nsmc_p_offsets(m)
+    do = nsmc_diag_offsets(m)
     use_nn1 = p[P.use_nn1] != 0.0
     sliding_rate = p[P.nn1_rate_gain] != 0.0
-    state_error(s, q, dq, qd, dqd, m)                        # (5)
-    sliding_surface(s, diag, m)                              # (6)
+    state_error(s, q, dq, qd, dqd, so, m)                 # (5)
+    sliding_surface(s, diag, so, do, m)                   # (6)
     if sliding_rate:
-        rate_estimator_observe(p, s, dq, m)                  # stabiliser
+        rate_estimator_observe(p, s, dq, so, m)           # stabiliser
     if p[P.gain_backoff] != 0.0:
-        sample_rate_guard(p, s, diag, m)                     # stabiliser
-    sigmoid_integral(p, s, diag, m)                          # (18), Int h dt of (37)
-    corrective_control(s, diag, m)                           # step 3: (17)
-    if use_nn1:                                              # step 2: (22)-(23), (26)-(28)
-        nn1_input_vector(p, s, q, dq, qd, dqd, m)
-        nn1_hidden_layer(p, s, m)
-        nn1_output_layer(p, s, diag, m)
+        sample_rate_guard(p, s, diag, so, po, do, m)      # stabiliser
+    sigmoid_integral(p, s, diag, so, do, m)               # (18), Int h dt of (37)
+    corrective_control(s, diag, so, do, m)                # step 3: (17)
+    if use_nn1:                                           # step 2: (22)-(23), (26)-(28)
+        nn1_input_vector(p, s, q, dq, qd, dqd, so, po, m)
+        nn1_hidden_layer(p, s, so, m)
+        nn1_output_layer(p, s, diag, so, po, do, m)
     else:
-        nn1_off(s, diag, m)
-    control_law(s, tau, diag, m)                             # step 4: (14)
+        nn1_off(s, diag, so, do, m)
+    control_law(s, tau, diag, do, m)                      # step 4: (14)
     if sliding_rate:
-        rate_estimator_record_torque(s, tau, m)              # stabiliser
+        rate_estimator_record_torque(s, tau, so, m)       # stabiliser
     if use_nn1 and p[P.learn_nn1] != 0.0:
-        nn1_learning(p, s, diag, m)                          # step 5: (25), (29)-(30)
-    if p[P.adapt_nn2] != 0.0 and not adaptation_stopped(p, s, m):
-        nn2_adapt_G(p, s, diag, m)                           # step 6: (41)/(42), then
-        nn2_adapt_K(p, s, diag, m)                           # (37)/(38)
+        nn1_learning(p, s, diag, so, po, do, m)           # step 5: (25), (29)-(30)
+    if p[P.adapt_nn2] != 0.0 and not adaptation_stopped(p, s, so, m):
+        nn2_adapt_G(p, s, diag, so, po, do, m)            # step 6: (41)/(42), then
+        nn2_adapt_K(p, s, diag, so, po, do, m)            # (37)/(38)
 
 
 @kernel
