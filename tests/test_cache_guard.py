@@ -21,12 +21,12 @@ SRC = Path(nsmc.__file__).parent.resolve()
 
 def test_kernel_sources_cover_transitive_callees():
     nsmc_files = source_files(controller_specs()["nsmc"].kernel)
-    assert SRC / "controllers" / "nsmc.py" in nsmc_files
+    assert SRC / "controllers" / "nsmc_kernel.py" in nsmc_files
     # h(S) lives in switching.py and is compiled into the NSMC step
     assert SRC / "controllers" / "switching.py" in nsmc_files
     smc_files = source_files(controller_specs()["smc"].kernel)
     assert SRC / "controllers" / "switching.py" in smc_files
-    assert SRC / "controllers" / "nsmc.py" not in smc_files
+    assert SRC / "controllers" / "nsmc_kernel.py" not in smc_files
 
 
 def test_loop_key_covers_the_arm_and_the_controller():
