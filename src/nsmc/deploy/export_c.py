@@ -49,11 +49,23 @@ from ..controllers.registry import spec_of
 from ..errors import ConfigError
 from ..io import atomic_path, atomic_write_text, to_jsonable
 from ..plants.two_link import FRICTION_MODELS, TwoLinkArm
+from .c_options import (
+    DEFAULT_PREFIX,
+    STEP_BAD_INPUT,
+    STEP_BAD_OUTPUT,
+    STEP_OK,
+    ExportOptions,
+    as_real,
+    export_options,
+)
 from .c_ports import C_PORTS
 
 TEMPLATES = Path(__file__).parent / "c"
 HEADER_NAME = "nsmc_controller.h"
 SOURCE_NAME = "nsmc_controller.c"
+EXAMPLE_NAME = "main.c"
+#: the example loop's period for a controller without a sample time of its own (s)
+DEFAULT_EXAMPLE_TS = 0.001
 #: the flags the export is written for (and tested with)
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC")
 COMPILE_TIMEOUT_S = 300
@@ -159,11 +171,65 @@ def _comment(text: str) -> str:
     return text.replace("*/", "* /")
 
 
-def render(controller: Any, *, seed: int | None = 0, state: Any = None
-           ) -> tuple[str, str, dict[str, Any]]:
+def _policy(c: Controller, o: ExportOptions, has_ts: bool) -> str:
+    """The header's statement of what the step does at its edges: t, the clamp, NaN."""
+    P = o.macro
+    lines = [" * t is not used by this controller (it is in the interface for laws that "
+             "would use it);"]
+    lines.append(" * the rates and integrals of the law assume one call every Ts."
+                 if has_ts else " * the law has no sample time of its own.")
+    if o.tau_max is None:
+        lines.append(" * tau is NOT clamped: it is the law's output as computed; limit it "
+                     "before the\n * drives (or export with a clamp).")
+    else:
+        lim = ", ".join(_literal(v) for v in o.tau_max)
+        lines.append(f" * tau is clamped: tau[i] is limited to [-{P}_TAU_MAX[i], "
+                     f"{P}_TAU_MAX[i]] = +-({lim}) N m\n * after the law; the learned "
+                     "state and the diagnostics are those of the unclamped law\n * (as in "
+                     "the simulator, where the plant saturates).")
+    if o.guard:
+        lines.append(
+            f" * Non-finite input (NaN or inf in t, q, dq, qd, dqd or ddqd): tau is all "
+            f"zeros, the\n * state is not touched (the learned weights survive a bad "
+            f"sample), and the step\n * returns {P}_STEP_BAD_INPUT. Zero torque, not the "
+            f"last torque, because a held\n * torque keeps pushing an arm whose "
+            f"position is no longer known; the caller\n * decides (brake, hold, "
+            f"stop). If the law's output is not finite (a learned state\n * that "
+            f"diverged), tau is all zeros and the step returns {P}_STEP_BAD_OUTPUT; "
+            f"the\n * state has then advanced: {o.prefix}_reset it. Otherwise "
+            f"{P}_STEP_OK (0).")
+    else:
+        lines.append(" * No check of the inputs: a NaN or inf input propagates into tau "
+                     "and into the\n * learned state, which stays corrupted until "
+                     f"{o.prefix}_reset (or export with\n * the NaN guard).")
+    return "\n".join(lines) + "\n"
+
+
+def _guarded(o: ExportOptions) -> str:
+    """The C of the clamp and the guard around the ported step."""
+    r = o.real
+    text = ""
+    if o.guard:
+        text += f"""
+static int nsmc_finite(const {r} *x)
+{{
+    for (int i = 0; i < NSMC_N_JOINTS; i++) {{
+        if (!isfinite(x[i])) {{
+            return 0;
+        }}
+    }}
+    return 1;
+}}
+"""
+    return text
+
+
+def render(controller: Any, *, seed: int | None = 0, state: Any = None,
+           prefix: str = DEFAULT_PREFIX, real: str = "double", tau_max: Any = None,
+           nan_guard: bool = False) -> tuple[str, str, dict[str, Any]]:
     """The header and source of the C export, and a description of the exported state
     (``kind``, ``n_joints``, ``state_size``, ``diag_offset``, ``learned`` blocks as
-    name -> (offset, shape)). Parameters as :func:`export_c`."""
+    name -> (offset, shape), the options). Parameters as :func:`export_c`."""
     c = _prepared(controller, seed, state)
     assert c.params_ is not None and c.state_ is not None
     spec = spec_of(type(c))
@@ -173,67 +239,85 @@ def render(controller: Any, *, seed: int | None = 0, state: Any = None
     s0 = np.asarray(c.state_, dtype=float)
     consts = port.constants(c, p, s0)
     m = int(c.n_joints)
+    o = export_options(m, prefix=prefix, real=real, tau_max=tau_max, nan_guard=nan_guard)
+    P, pf, r = o.macro, o.prefix, o.real
     model = bool(c.needs_model)
     arm = _arm_vector(c) if model else None
     diag_offset = s0.size
     state_size = s0.size + n_diag(m)
-    learned = {k: (o, list(shp)) for k, (o, shp) in c.state_layout().learned().items()}
+    learned = {k: (o_, list(shp)) for k, (o_, shp) in c.state_layout().learned().items()}
+    ts = getattr(c, "Ts", None)
     info = {"kind": spec.kind, "controller": type(c).__name__, "n_joints": m,
             "state_size": state_size, "diag_offset": diag_offset, "diag_size": n_diag(m),
             "learned": learned, "seed": seed, "warm_start": state is not None,
-            "Ts": getattr(c, "Ts", None)}
+            "Ts": ts, "prefix": pf, "real": r, "guard": o.guard,
+            "tau_max": None if o.tau_max is None else o.tau_max.tolist(),
+            "header": o.header_name, "source": o.source_name}
 
-    blocks = "\n".join(f" *   {k:<10s} offset {o:5d}, shape {tuple(shp)}"
-                       for k, (o, shp) in learned.items()) or " *   (none)"
+    blocks = "\n".join(f" *   {k:<10s} offset {o_:5d}, shape {tuple(shp)}"
+                       for k, (o_, shp) in learned.items()) or " *   (none)"
     params = "\n".join(" *   " + line for line in textwrap.wrap(
         _comment(json.dumps(to_jsonable(c.get_params()))), 84, break_on_hyphens=False))
-    ts = getattr(c, "Ts", None)
     origin = "from the state file given" if state is not None else f"from seed {seed}"
-    rate = (f" * Call nsmc_step once per sample, every Ts = {ts!r} s (the sample time "
+    rate = (f" * Call {pf}_step once per sample, every Ts = {ts!r} s (the sample time "
             f"its\n * hyperparameters were built for).\n" if ts is not None else "")
-    header = f"""/* {HEADER_NAME}: the {spec.kind} controller ({type(c).__name__}) of nsmc
+    precision = ("" if r == "double" else
+                 " * Built in float (single precision): every number and operation; see "
+                 "docs/deployment.md\n * for its measured difference from the double "
+                 "build.\n")
+    guard_macros = (f"#define {P}_STEP_OK {STEP_OK}\n#define {P}_STEP_BAD_INPUT "
+                    f"{STEP_BAD_INPUT}\n#define {P}_STEP_BAD_OUTPUT {STEP_BAD_OUTPUT}\n"
+                    if o.guard else "")
+    clamp_macro = f"#define {P}_CLAMPED 1\n" if o.tau_max is not None else ""
+    header = f"""/* {o.header_name}: the {spec.kind} controller ({type(c).__name__}) of nsmc
  * {__version__}, exported to C99. Generated file: export again instead of editing it.
  *
- * nsmc_reset(state) writes the initial learned state ({origin});
- * nsmc_step(...) writes the torques tau (N m) for one sample from the time t (s), the
+ * {pf}_reset(state) writes the initial learned state ({origin});
+ * {pf}_step(...) writes the torques tau (N m) for one sample from the time t (s), the
  * measured q (rad), dq (rad/s) and the reference qd (rad), dqd (rad/s), ddqd (rad/s^2),
- * each NSMC_N_JOINTS doubles, and advances the learned state.
-{rate} *
- * state: NSMC_STATE_SIZE doubles owned by the caller; learned blocks, scratch, then the
- * last step's diagnostics (S, U_eq, U_c, G, K) at NSMC_DIAG_OFFSET. Learned blocks:
+ * each {P}_N_JOINTS numbers, and advances the learned state.
+{rate}{precision} *
+{_policy(c, o, ts is not None)} *
+ * state: {P}_STATE_SIZE numbers owned by the caller; learned blocks, scratch, then the
+ * last step's diagnostics (S, U_eq, U_c, G, K) at {P}_DIAG_OFFSET. Learned blocks:
 {blocks}
  *
  * Hyperparameters (JSON; null stands for a value that is not finite, e.g. inf):
 {params}
  */
-#ifndef NSMC_CONTROLLER_H
-#define NSMC_CONTROLLER_H
+#ifndef {P}_CONTROLLER_H
+#define {P}_CONTROLLER_H
 
 #ifdef __cplusplus
 extern "C" {{
 #endif
 
-#define NSMC_N_JOINTS {m}
-#define NSMC_STATE_SIZE {state_size}
-#define NSMC_DIAG_OFFSET {diag_offset}
-#define NSMC_DIAG_SIZE {n_diag(m)}
+#define {P}_N_JOINTS {m}
+#define {P}_STATE_SIZE {state_size}
+#define {P}_DIAG_OFFSET {diag_offset}
+#define {P}_DIAG_SIZE {n_diag(m)}
+{guard_macros}{clamp_macro}
+typedef {r} {pf}_real;
 
-void nsmc_reset(double *state);
-void nsmc_step(double *state, double t, const double *q, const double *dq,
-               const double *qd, const double *dqd, const double *ddqd, double *tau);
+void {pf}_reset({r} *state);
+{o.step_type} {pf}_step({r} *state, {r} t, const {r} *q, const {r} *dq,
+{' ' * (len(o.step_type) + len(pf) + 7)}const {r} *qd, const {r} *dqd, const {r} *ddqd, {r} *tau);
 
 #ifdef __cplusplus
 }}
 #endif
 
-#endif /* NSMC_CONTROLLER_H */
+#endif /* {P}_CONTROLLER_H */
 """
     defines = "".join(f"#define {k} {v}\n" for k, v in consts.items())
+    aliases = ("" if P == "NSMC" else "/* the names the ports use */\n" + "".join(
+        f"#define NSMC_{k} {P}_{k}\n" for k in ("N_JOINTS", "STATE_SIZE", "DIAG_OFFSET",
+                                                 "DIAG_SIZE")))
     parts = [
-        f"/* {SOURCE_NAME}: the {spec.kind} controller of nsmc {__version__} (see "
-        f"{HEADER_NAME}).\n * Generated file: export again instead of editing it. */\n",
+        f"/* {o.source_name}: the {spec.kind} controller of nsmc {__version__} (see "
+        f"{o.header_name}).\n * Generated file: export again instead of editing it. */\n",
         "#include <math.h>\n\n",
-        f'#include "{HEADER_NAME}"\n\n',
+        f'#include "{o.header_name}"\n\n', aliases,
         f"#define NSMC_S0_SIZE {s0.size}\n", defines, "\n",
         "/* the compiled hyperparameters (Controller.params_) */\n", _array("NSMC_P", p), "\n",
         "/* the initial learned state and scratch (Controller.state_) */\n",
@@ -241,10 +325,13 @@ void nsmc_step(double *state, double t, const double *q, const double *dq,
     ]
     if arm is not None:
         parts += ["/* the nominal model's parameters */\n", _array("NSMC_ARM_P", arm), "\n"]
+    if o.tau_max is not None:
+        parts += ["/* the torque clamp (N m) */\n", _array("NSMC_TAU_MAX", o.tau_max), "\n"]
     parts.append((TEMPLATES / "common.c.in").read_text(encoding="utf-8"))
     if arm is not None:
         parts += ["\n", (TEMPLATES / "arm.c.in").read_text(encoding="utf-8")]
     parts += ["\n", (TEMPLATES / port.template).read_text(encoding="utf-8")]
+    parts.append(_guarded(o))
     if arm is not None:
         model_terms = ("    double M_hat[NSMC_N_JOINTS * NSMC_N_JOINTS];\n"
                        "    double h_hat[NSMC_N_JOINTS];\n"
@@ -254,8 +341,28 @@ void nsmc_step(double *state, double t, const double *q, const double *dq,
     else:
         model_terms = ""
         model_args = "(const double *)0, (const double *)0"
+    pre = post = ""
+    if o.guard:
+        pre = ("    if (!isfinite(t) || !nsmc_finite(q) || !nsmc_finite(dq) || "
+               "!nsmc_finite(qd)\n        || !nsmc_finite(dqd) || !nsmc_finite(ddqd)) {\n"
+               "        for (int i = 0; i < NSMC_N_JOINTS; i++) {\n"
+               "            tau[i] = 0.0;\n        }\n"
+               f"        return {P}_STEP_BAD_INPUT;\n    }}\n")
+        post += ("    if (!nsmc_finite(tau)) {\n"
+                 "        for (int i = 0; i < NSMC_N_JOINTS; i++) {\n"
+                 "            tau[i] = 0.0;\n        }\n"
+                 f"        return {P}_STEP_BAD_OUTPUT;\n    }}\n")
+    if o.tau_max is not None:
+        post += ("    for (int i = 0; i < NSMC_N_JOINTS; i++) {\n"
+                 "        if (tau[i] > NSMC_TAU_MAX[i]) {\n"
+                 "            tau[i] = NSMC_TAU_MAX[i];\n"
+                 "        } else if (tau[i] < -NSMC_TAU_MAX[i]) {\n"
+                 "            tau[i] = -NSMC_TAU_MAX[i];\n        }\n    }\n")
+    if o.guard:
+        post += f"    return {P}_STEP_OK;\n"
+    step_indent = " " * (len(o.step_type) + len(pf) + 7)
     parts.append(f"""
-void nsmc_reset(double *state)
+void {pf}_reset(double *state)
 {{
     for (int i = 0; i < NSMC_S0_SIZE; i++) {{
         state[i] = NSMC_S0[i];
@@ -265,19 +372,22 @@ void nsmc_reset(double *state)
     }}
 }}
 
-void nsmc_step(double *state, double t, const double *q, const double *dq,
-               const double *qd, const double *dqd, const double *ddqd, double *tau)
+{o.step_type} {pf}_step(double *state, double t, const double *q, const double *dq,
+{step_indent}const double *qd, const double *dqd, const double *ddqd, double *tau)
 {{
-{model_terms}    controller_step(NSMC_P, state, t, q, dq, qd, dqd, ddqd, {model_args}, tau,
+{pre}{model_terms}    controller_step(NSMC_P, state, t, q, dq, qd, dqd, ddqd, {model_args}, tau,
                     state + NSMC_DIAG_OFFSET);
-}}
+{post}}}
 """)
-    return header, "".join(parts), info
+    return header, as_real("".join(parts), r), info
 
 
 def export_c(controller: Any, out_dir: str | os.PathLike, *, seed: int | None = 0,
-             state: Any = None) -> tuple[Path, Path]:
-    """Write ``out_dir/nsmc_controller.h`` and ``out_dir/nsmc_controller.c`` (atomically).
+             state: Any = None, prefix: str = DEFAULT_PREFIX, real: str = "double",
+             tau_max: Any = None, nan_guard: bool = False,
+             example: bool = False) -> tuple[Path, Path]:
+    """Write ``out_dir/<prefix>_controller.h`` and ``out_dir/<prefix>_controller.c``
+    (atomically; ``nsmc_controller.*`` by default).
 
     Parameters
     ----------
@@ -291,6 +401,19 @@ def export_c(controller: Any, out_dir: str | os.PathLike, *, seed: int | None = 
     state : path-like or mapping, optional
         A learned state saved by ``Controller.save_state`` (or its blocks by name): the
         exported initial state, for a warm start.
+    prefix : str
+        Prefix of the public names (``<prefix>_step``, ``<PREFIX>_N_JOINTS``, ...), so
+        that several exports link into one program.
+    real : {"double", "float"}
+        The floating-point type of the whole export.
+    tau_max : float or sequence of float, optional
+        Clamp tau to [-tau_max, tau_max] per joint after the law (no clamp by default).
+    nan_guard : bool
+        A non-finite input gives zero torque, an untouched state and a status return
+        (``<PREFIX>_STEP_BAD_INPUT``); the step then returns ``int``.
+    example : bool
+        Also write ``out_dir/main.c``, a fixed-rate loop around the export
+        (:func:`render_example`).
 
     Returns
     -------
@@ -300,18 +423,40 @@ def export_c(controller: Any, out_dir: str | os.PathLike, *, seed: int | None = 
     ------
     ConfigError
         A controller without a C port, a nominal model without a closed form, a
-        hyperparameter value the port does not implement, or a state file that is not
-        this controller's.
+        hyperparameter value the port does not implement, a state file that is not
+        this controller's, or an option out of range (named).
     """
-    header, source, _ = render(controller, seed=seed, state=state)
-    return write_export(out_dir, header, source)
+    header, source, info = render(controller, seed=seed, state=state, prefix=prefix,
+                                  real=real, tau_max=tau_max, nan_guard=nan_guard)
+    paths = write_export(out_dir, header, source, info)
+    if example:
+        atomic_write_text(Path(out_dir) / EXAMPLE_NAME, render_example(info))
+    return paths
 
 
-def write_export(out_dir: str | os.PathLike, header: str, source: str) -> tuple[Path, Path]:
-    """Write a rendered export (:func:`render`) into ``out_dir``, atomically."""
+def write_export(out_dir: str | os.PathLike, header: str, source: str,
+                 info: Mapping[str, Any] | None = None) -> tuple[Path, Path]:
+    """Write a rendered export (:func:`render`) into ``out_dir``, atomically, under the
+    names of its prefix (``info``; the default names without it)."""
     out = Path(out_dir)
-    return (atomic_write_text(out / HEADER_NAME, header),
-            atomic_write_text(out / SOURCE_NAME, source))
+    h_name = info["header"] if info else HEADER_NAME
+    c_name = info["source"] if info else SOURCE_NAME
+    return (atomic_write_text(out / h_name, header),
+            atomic_write_text(out / c_name, source))
+
+
+def render_example(info: Mapping[str, Any]) -> str:
+    """``main.c``: a fixed-rate loop (``clock_nanosleep`` on ``CLOCK_MONOTONIC`` to
+    absolute deadlines) stepping the export of ``info`` (:func:`render`) against a
+    stand-in plant; see the file's own comment for what it does and prints."""
+    ts = info.get("Ts") or DEFAULT_EXAMPLE_TS
+    text = (TEMPLATES / "example_main.c.in").read_text(encoding="utf-8")
+    for key, value in (("@HEADER@", info["header"]), ("@PREFIX@", info["prefix"]),
+                       ("@MACRO@", str(info["prefix"]).upper()),
+                       ("@PERIOD_NS@", str(int(round(float(ts) * 1e9)))),
+                       ("@VERSION@", __version__)):
+        text = text.replace(key, value)
+    return text
 
 
 # --------------------------------------------------------------------------------------
@@ -333,12 +478,12 @@ def compile_shared(c_path: str | os.PathLike, work_dir: str | os.PathLike, *,
     loaded one); returns its path."""
     exe = find_compiler(cc)
     c_path = Path(c_path)
-    h_path = c_path.with_name(HEADER_NAME)
+    h_path = c_path.with_name(c_path.name.replace("_controller.c", "_controller.h"))
     digest = hashlib.sha256()
     for part in (c_path.read_bytes(), h_path.read_bytes(), exe.encode(),
                  " ".join(CFLAGS).encode()):
         digest.update(part)
-    lib = Path(work_dir) / f"nsmc_controller_{digest.hexdigest()[:16]}.so"
+    lib = Path(work_dir) / f"{c_path.stem}_{digest.hexdigest()[:16]}.so"
     if lib.is_file():
         return lib
     with atomic_path(lib, suffix=".so") as tmp:
@@ -352,7 +497,6 @@ def compile_shared(c_path: str | os.PathLike, work_dir: str | os.PathLike, *,
 
 
 _DOUBLE_P = ctypes.c_void_p
-_F64 = np.dtype(np.float64)
 _PTR_CACHE = 32
 
 
@@ -375,15 +519,21 @@ class CompiledController:
         self.info = info
         self.n_joints = int(info["n_joints"])
         self._shape = (self.n_joints,)
+        prefix = str(info.get("prefix", DEFAULT_PREFIX))
+        single = info.get("real", "double") == "float"
+        self.dtype = np.dtype(np.float32 if single else np.float64)
         lib = ctypes.CDLL(str(self.library))
         self._lib = lib  # keeps the library loaded
-        self._c_step = lib.nsmc_step
-        self._c_step.argtypes = (_DOUBLE_P, ctypes.c_double, *([_DOUBLE_P] * 6))
-        self._c_step.restype = None
-        self._c_reset = lib.nsmc_reset
+        self._c_step = getattr(lib, f"{prefix}_step")
+        self._c_step.argtypes = (_DOUBLE_P, ctypes.c_float if single else ctypes.c_double,
+                                 *([_DOUBLE_P] * 6))
+        # with the NaN guard the step returns its status (the last one: self.status)
+        self._c_step.restype = ctypes.c_int if info.get("guard") else None
+        self.status: int | None = None
+        self._c_reset = getattr(lib, f"{prefix}_reset")
         self._c_reset.argtypes = (_DOUBLE_P,)
         self._c_reset.restype = None
-        self.state = np.zeros(int(info["state_size"]))
+        self.state = np.zeros(int(info["state_size"]), dtype=self.dtype)
         self._sp = self.state.ctypes.data
         self._ptrs: dict[int, tuple[np.ndarray, int]] = {}
         self.reset()
@@ -395,12 +545,12 @@ class CompiledController:
     def _ptr(self, name: str, a: Any, writeable: bool = False) -> int:
         """The data address of ``a`` after checking it is m contiguous float64 numbers
         (ValueError naming it otherwise): the C step reads m doubles there."""
-        if not (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == self._shape
+        if not (type(a) is np.ndarray and a.dtype == self.dtype and a.shape == self._shape
                 and a.flags.c_contiguous and (a.flags.writeable or not writeable)):
             got = (f"shape {a.shape}, dtype {a.dtype}" if isinstance(a, np.ndarray)
                    else type(a).__name__)
             raise ValueError(f"CompiledController.step: {name} must be a contiguous "
-                             f"{'writeable ' if writeable else ''}float64 array of "
+                             f"{'writeable ' if writeable else ''}{self.dtype} array of "
                              f"{self.n_joints} numbers, got {got}")
         return int(a.ctypes.data)
 
@@ -409,7 +559,7 @@ class CompiledController:
         # with a reference to it (so its buffer, whose size cannot change while
         # referenced, stays valid); dtype and shape are still checked on every call
         entry = self._ptrs.get(id(a))
-        if entry is not None and entry[0] is a and a.dtype is _F64 \
+        if entry is not None and entry[0] is a and a.dtype is self.dtype \
                 and a.shape == self._shape:
             return entry[1]
         ptr = self._ptr(name, a, writeable)
@@ -422,10 +572,11 @@ class CompiledController:
              dqd: np.ndarray, ddqd: np.ndarray, tau_out: np.ndarray) -> np.ndarray:
         """Torques (N m) into ``tau_out`` for one sample, as ``Controller.step``; every
         array a contiguous float64 array of m numbers (ValueError naming one that is
-        not; ``tau_out`` writeable). Returns ``tau_out``. The arrays last passed are
+        not; ``tau_out`` writeable; float32 for a float export). Returns ``tau_out``
+        (and, with the NaN guard, sets :attr:`status` to the step's return). The arrays last passed are
         referenced until more than a few dozen others have been."""
         p = self._cached_ptr
-        self._c_step(self._sp, t, p("q", q), p("dq", dq), p("qd", qd), p("dqd", dqd),
+        self.status = self._c_step(self._sp, t, p("q", q), p("dq", dq), p("qd", qd), p("dqd", dqd),
                      p("ddqd", ddqd), p("tau_out", tau_out, True))
         return tau_out
 
@@ -463,15 +614,16 @@ class CompiledController:
 
 
 def load_compiled(controller: Any, work_dir: str | os.PathLike, *, seed: int | None = 0,
-                  state: Any = None, cc: str = "cc") -> CompiledController:
+                  state: Any = None, cc: str = "cc", **options: Any) -> CompiledController:
     """Export ``controller`` into ``work_dir``, compile it with ``cc`` (flags
     :data:`CFLAGS`, ``-lm``) and load it.
 
     Writes only into ``work_dir`` (the two C files and the shared library). Raises
     CompilerNotFound (a ConfigError naming ``cc``) when there is no such compiler, and
-    the ConfigErrors of :func:`export_c`.
+    the ConfigErrors of :func:`export_c`. ``options``: ``prefix``, ``real``,
+    ``tau_max``, ``nan_guard`` as for :func:`export_c`.
     """
     find_compiler(cc)
-    header, source, info = render(controller, seed=seed, state=state)
-    _, c_path = write_export(work_dir, header, source)
+    header, source, info = render(controller, seed=seed, state=state, **options)
+    _, c_path = write_export(work_dir, header, source, info)
     return CompiledController(compile_shared(c_path, work_dir, cc=cc), info)
