@@ -18,6 +18,11 @@ then scratch) followed by the diagnostics of the last step (``NSMC_DIAG_OFFSET``
 is a faithful port of the compiled kernel (:mod:`nsmc.deploy.c_ports`): the same
 floating-point operations in the same order, so it can agree bit for bit.
 
+Options for a firmware loop (:mod:`nsmc.deploy.c_options`; none given: the export
+above, unchanged): a prefix for the public names and files, a float build, a torque
+clamp, a guard against non-finite inputs, and an example fixed-rate ``main.c``
+(:func:`render_example`). The header states what the step does about each.
+
 A model-based controller exports when its nominal model has a closed form, the
 analytic two-link arm (its M(q) and h(q, q') are ported too); any other nominal model,
 a controller stepped in Python or a kind without a port is a ConfigError.
@@ -573,8 +578,9 @@ class CompiledController:
         """Torques (N m) into ``tau_out`` for one sample, as ``Controller.step``; every
         array a contiguous float64 array of m numbers (ValueError naming one that is
         not; ``tau_out`` writeable; float32 for a float export). Returns ``tau_out``
-        (and, with the NaN guard, sets :attr:`status` to the step's return). The arrays last passed are
-        referenced until more than a few dozen others have been."""
+        (and, with the NaN guard, sets :attr:`status` to the step's return). The
+        arrays last passed are referenced until more than a few dozen others have
+        been."""
         p = self._cached_ptr
         self.status = self._c_step(self._sp, t, p("q", q), p("dq", dq), p("qd", qd), p("dqd", dqd),
                      p("ddqd", ddqd), p("tau_out", tau_out, True))

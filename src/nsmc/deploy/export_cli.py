@@ -55,12 +55,12 @@ def register(sub: Any) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ..experiments.config import load_config, read_toml
     import numpy as np
 
+    from ..experiments.config import load_config, read_toml
+    from ..io import atomic_write_text
     from .c_options import export_options
     from .export_c import EXAMPLE_NAME, render, render_example, write_export
-    from ..io import atomic_write_text
 
     if "sweep" in read_toml(args.config):
         raise ConfigError("CONFIG", args.config, "a scenario without a [sweep] table")
