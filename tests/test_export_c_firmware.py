@@ -71,7 +71,7 @@ def test_default_header_states_the_edges():
 def test_options_header_states_them():
     h, src, _ = render(PD(), prefix="arm_a", real="float", tau_max=[5.0, 3.0],
                        nan_guard=True)
-    assert "tau is clamped" in h and "+-(5.0, 3.0) N m" in h
+    assert "tau is clamped" in h and "tau_max = (5.0, 3.0) N m" in h
     assert "ARM_A_STEP_BAD_INPUT" in h and "state is not touched" in h
     assert "int arm_a_step(float *state, float t," in h
     assert "#define ARM_A_N_JOINTS 2" in h and "#ifndef ARM_A_CONTROLLER_H" in h

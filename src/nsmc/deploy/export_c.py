@@ -176,10 +176,11 @@ def _comment(text: str) -> str:
     return text.replace("*/", "* /")
 
 
-def _policy(c: Controller, o: ExportOptions, has_ts: bool) -> str:
+def _policy(o: ExportOptions, has_ts: bool, uses_t: bool) -> str:
     """The header's statement of what the step does at its edges: t, the clamp, NaN."""
     P = o.macro
-    lines = [" * t is not used by this controller (it is in the interface for laws that "
+    lines = [" * t is used by this law (pass the time of the sample);" if uses_t else
+             " * t is not used by this controller (it is in the interface for laws that "
              "would use it);"]
     lines.append(" * the rates and integrals of the law assume one call every Ts."
                  if has_ts else " * the law has no sample time of its own.")
@@ -188,9 +189,9 @@ def _policy(c: Controller, o: ExportOptions, has_ts: bool) -> str:
                      "before the\n * drives (or export with a clamp).")
     else:
         lim = ", ".join(_literal(v) for v in o.tau_max)
-        lines.append(f" * tau is clamped: tau[i] is limited to [-{P}_TAU_MAX[i], "
-                     f"{P}_TAU_MAX[i]] = +-({lim}) N m\n * after the law; the learned "
-                     "state and the diagnostics are those of the unclamped law\n * (as in "
+        lines.append(f" * tau is clamped ({P}_CLAMPED): tau[i] is limited to [-tau_max[i], "
+                     f"tau_max[i]],\n * tau_max = ({lim}) N m, after the law; the learned "
+                     "state and the diagnostics\n * are those of the unclamped law (as in "
                      "the simulator, where the plant saturates).")
     if o.guard:
         lines.append(
@@ -205,8 +206,8 @@ def _policy(c: Controller, o: ExportOptions, has_ts: bool) -> str:
             f"{P}_STEP_OK (0).")
     else:
         lines.append(" * No check of the inputs: a NaN or inf input propagates into tau "
-                     "and into the\n * learned state, which stays corrupted until "
-                     f"{o.prefix}_reset (or export with\n * the NaN guard).")
+                     "and into the\n * learned state, if any, which then stays corrupted "
+                     f"until {o.prefix}_reset (or\n * export with the NaN guard).")
     return "\n".join(lines) + "\n"
 
 
@@ -252,6 +253,8 @@ def render(controller: Any, *, seed: int | None = 0, state: Any = None,
     state_size = s0.size + n_diag(m)
     learned = {k: (o_, list(shp)) for k, (o_, shp) in c.state_layout().learned().items()}
     ts = getattr(c, "Ts", None)
+    port_text = (TEMPLATES / port.template).read_text(encoding="utf-8")
+    uses_t = "(void)t;" not in port_text  # every port so far discards t
     info = {"kind": spec.kind, "controller": type(c).__name__, "n_joints": m,
             "state_size": state_size, "diag_offset": diag_offset, "diag_size": n_diag(m),
             "learned": learned, "seed": seed, "warm_start": state is not None,
@@ -282,7 +285,7 @@ def render(controller: Any, *, seed: int | None = 0, state: Any = None,
  * measured q (rad), dq (rad/s) and the reference qd (rad), dqd (rad/s), ddqd (rad/s^2),
  * each {P}_N_JOINTS numbers, and advances the learned state.
 {rate}{precision} *
-{_policy(c, o, ts is not None)} *
+{_policy(o, ts is not None, uses_t)} *
  * state: {P}_STATE_SIZE numbers owned by the caller; learned blocks, scratch, then the
  * last step's diagnostics (S, U_eq, U_c, G, K) at {P}_DIAG_OFFSET. Learned blocks:
 {blocks}
@@ -335,7 +338,7 @@ void {pf}_reset({r} *state);
     parts.append((TEMPLATES / "common.c.in").read_text(encoding="utf-8"))
     if arm is not None:
         parts += ["\n", (TEMPLATES / "arm.c.in").read_text(encoding="utf-8")]
-    parts += ["\n", (TEMPLATES / port.template).read_text(encoding="utf-8")]
+    parts += ["\n", port_text]
     parts.append(_guarded(o))
     if arm is not None:
         model_terms = ("    double M_hat[NSMC_N_JOINTS * NSMC_N_JOINTS];\n"
