@@ -45,8 +45,8 @@ CC = shutil.which("cc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc) on PATH")
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 OBJ_FLAGS = [f for f in CFLAGS if f not in ("-shared", "-fPIC")]
-#: max |tau_float - tau_double| / tau_max over the paper task (measured: 1.2e-6 in 2 s,
-#: see docs/deployment.md for 20 s), with a margin
+#: max |tau_float - tau_double| / tau_max over the paper task (NSMC recommended, measured
+#: 1.2e-6 in 2 s and 3.0e-6 in 20 s; see docs/deployment.md), with a margin
 FLOAT_BOUND = 2e-5
 
 
@@ -243,13 +243,21 @@ def test_float_build_parity_bound(tmp_path):
     assert 0.0 < err <= FLOAT_BOUND  # 0 would mean the float build is not float
 
 
+#: the laws whose float build drifts further: super-twisting integrates sign(S) and
+#: adaptive SMC its gain, so a float rounding moves every later torque (measured over
+#: 20 s: 4.7e-5 and 6.3e-4), with a margin
+FLOAT_BOUND_20S = {"super_twisting": 3e-4, "adaptive_smc": 4e-3}
+
+
 @needs_cc
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["nsmc_recommended", "nsmc", "pd", "smc"])
+@pytest.mark.parametrize("kind", ["nsmc_recommended", "nsmc", "pd", "smc", "terminal_smc",
+                                  "computed_torque", "rbf_smc", "fel", "slotine_li",
+                                  "super_twisting", "adaptive_smc"])
 def test_float_build_parity_bound_20s(kind, tmp_path):
     err = float_vs_double(kind, tmp_path, 20.0)
     print(f"{kind} 20 s: max |tau_float - tau_double| / tau_max = {err:.3g}")
-    assert 0.0 < err <= FLOAT_BOUND
+    assert 0.0 < err <= FLOAT_BOUND_20S.get(kind, FLOAT_BOUND)
 
 
 # --------------------------------------------------------------------------------------
