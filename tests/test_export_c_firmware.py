@@ -305,6 +305,14 @@ def test_bad_options_are_named(kw, field, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_float_refuses_a_value_beyond_its_range(tmp_path):
+    with pytest.raises(ConfigError, match="float's range") as exc:
+        export_c(PD(Kp=(1e39, 1.0)), tmp_path / "o", real="float")
+    assert exc.value.field == "real (params_)" and exc.value.value == 1e39
+    assert not (tmp_path / "o").exists()
+    export_c(PD(Kp=(1e39, 1.0)), tmp_path / "o")  # double holds it
+
+
 @needs_cc
 def test_cli_options(tmp_path, capsys):
     out = tmp_path / "c"

@@ -230,6 +230,20 @@ static int nsmc_finite(const {r} *x)
     return text
 
 
+def _check_float_range(arrays: Mapping[str, np.ndarray | None]) -> None:
+    """A float export cannot hold a finite number beyond float's range (ConfigError)."""
+    big = float(np.finfo(np.float32).max)
+    for name, a in arrays.items():
+        if a is None:
+            continue
+        v = np.asarray(a, dtype=float)
+        out = np.isfinite(v) & (np.abs(v) > big)
+        if np.any(out):
+            raise ConfigError(f"real ({name})", float(v[out][0]),
+                              f"values within float's range (+-{big:.4g}) for a float "
+                              f"export; export in double")
+
+
 def render(controller: Any, *, seed: int | None = 0, state: Any = None,
            prefix: str = DEFAULT_PREFIX, real: str = "double", tau_max: Any = None,
            nan_guard: bool = False) -> tuple[str, str, dict[str, Any]]:
@@ -335,6 +349,9 @@ void {pf}_reset({r} *state);
         parts += ["/* the nominal model's parameters */\n", _array("NSMC_ARM_P", arm), "\n"]
     if o.tau_max is not None:
         parts += ["/* the torque clamp (N m) */\n", _array("NSMC_TAU_MAX", o.tau_max), "\n"]
+    if r == "float":
+        _check_float_range({"params_": p, "state_": s0, "nominal": arm,
+                            "tau_max": o.tau_max})
     parts.append((TEMPLATES / "common.c.in").read_text(encoding="utf-8"))
     if arm is not None:
         parts += ["\n", (TEMPLATES / "arm.c.in").read_text(encoding="utf-8")]
