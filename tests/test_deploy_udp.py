@@ -222,11 +222,13 @@ def test_sequence_order_wraps_modulo_2_32():
 # --- robot-sim + serve end to end ----------------------------------------------------------
 def _served_run(config: Path, out: Path, garbage: int = 0) -> dict:
     """robot-sim and serve as two processes, tolerant of a loaded machine (generous
-    watchdog and braking), optionally with garbage sent to serve's port meanwhile."""
-    robot, port = _start_robot(config, out / "robot", "--brake-after", "100")
+    watchdog and braking: 1 s; with two test workers compiling beside them a process
+    was seen to go 200 ms without the CPU), optionally with garbage sent to serve's
+    port meanwhile."""
+    robot, port = _start_robot(config, out / "robot", "--brake-after", "500")
     serve_port = _free_port()
     server = _nsmc("serve", str(config), "--robot", f"127.0.0.1:{port}", "--duration",
-                   str(DURATION), "--out", str(out / "serve"), "--watchdog", "100",
+                   str(DURATION), "--out", str(out / "serve"), "--watchdog", "500",
                    "--bind", f"127.0.0.1:{serve_port}")
     _read_line(robot, "nsmc robot-sim: controller at ")
     sent = _send_garbage(serve_port, garbage) if garbage else 0
