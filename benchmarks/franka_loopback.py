@@ -29,81 +29,19 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import select
-import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-START = [0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785]
-CONFIG = """\
-[plant]
-kind = "mujoco"
-xml = "fr3.xml"
-[controller]
-kind = "nsmc_recommended"
-{identification}
-[reference]
-kind = "quintic"
-waypoints = [{start}, {goal}]
-move_time = 1.0
-dwell = 0.5
-[sim]
-Ts = 0.001
-substeps = 1
-[run]
-duration = {duration}
-"""
+from nsmc.deploy import franky_sim as sim
 
 
 def _config(folder: Path, duration: float, ident: str | None, name: str) -> Path:
-    from nsmc.deploy.franka import write_sim_model
-
-    write_sim_model(folder / "fr3.xml")
-    path = folder / f"{name}.toml"
-    path.write_text(CONFIG.format(identification=f'identification = "{ident}"' if ident else "",
-                                  start=START, goal=[q + 0.2 for q in START],
-                                  duration=duration))
-    return path
-
-
-def _wait_line(proc: subprocess.Popen, text: str, timeout: float) -> bool:
-    assert proc.stdout is not None
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if select.select([proc.stdout], [], [], 0.1)[0]:
-            line = proc.stdout.readline()
-            if not line:
-                return False
-            if text in line:
-                return True
-    return False
-
-
-def _drain(proc: subprocess.Popen) -> None:
-    def run() -> None:
-        assert proc.stdout is not None
-        for _ in proc.stdout:
-            pass
-    threading.Thread(target=run, daemon=True).start()
-
-
-def _sim(index: int, verbose: bool = False) -> tuple[subprocess.Popen, str]:
-    pid = os.getpid()
-    host = f"127.{100 + pid % 100}.{(pid // 100) % 256}.{100 + index}"
-    proc = subprocess.Popen([sys.executable, "-m", "franky_sim.run_server", "-s", "mujoco",
-                             "--hostname", host] + (["-v"] if verbose else []),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            bufsize=1)
-    if not _wait_line(proc, "Connect to the server", 60):
-        proc.kill()
-        raise SystemExit(f"franky-sim did not start on {host}")
-    return proc, host
+    return sim.write_task(folder, duration, ident, name)
 
 
 def _nsmc(*argv: str) -> tuple[int, str]:
@@ -138,14 +76,14 @@ def faults(out: Path) -> dict[str, Any]:
 
     res: dict[str, Any] = {}
     # the simulator killed mid-run
-    proc, host = _sim(1, verbose=True)
+    proc, host = sim.start(verbose=True)
     cfg = _config(out, 10.0, None, "fault")
     serve = subprocess.Popen([sys.executable, "-m", "nsmc.cli", "serve", str(cfg), "--robot",
                               f"franka://{host}", "--duration", "10", "--move-to-start",
                               "--out", str(out / "fault_sim_killed")],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert _wait_line(proc, "Motion started", 120)
-    _drain(proc)
+    assert sim.wait_line(proc, sim.MOTION, 120)
+    sim.drain(proc)
     time.sleep(2.0)
     proc.kill()
     t_kill = time.monotonic()
@@ -154,14 +92,14 @@ def faults(out: Path) -> dict[str, Any]:
                          "line": stdout.strip()}
     proc.wait()
     # serve killed mid-run
-    proc, host = _sim(2, verbose=True)
+    proc, host = sim.start(verbose=True)
     serve = subprocess.Popen([sys.executable, "-m", "nsmc.cli", "serve", str(cfg), "--robot",
                               f"franka://{host}", "--duration", "10", "--move-to-start",
                               "--out", str(out / "fault_serve_killed")],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert _wait_line(proc, "Motion started", 120)  # the move to the start
-    assert _wait_line(proc, "Motion started", 120)  # torque control
-    _drain(proc)
+    assert sim.wait_line(proc, sim.MOTION, 120)  # the move to the start
+    assert sim.wait_line(proc, sim.MOTION, 120)  # torque control
+    sim.drain(proc)
     time.sleep(0.8)
     serve.kill()
     t_kill = time.monotonic()
@@ -199,8 +137,8 @@ def main() -> int:
     from nsmc.sim import SimulationResult
 
     doc: dict[str, Any] = {"load_average_at_start": os.getloadavg()}
-    proc, host = _sim(0)
-    _drain(proc)
+    proc, host = sim.start()
+    sim.drain(proc)
     try:
         doc["bare"] = bare(host)
         cfg = _config(out, args.duration, None, "fr3")
@@ -242,12 +180,8 @@ def main() -> int:
         log = read_mcap(out / "serve" / "runs" / "fr3_sized.mcap")
         doc["mcap"] = {t: int(v["t"].size) for t, v in log["topics"].items()}
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-    doc["gravity_residual_at_start"] = gravity_residual(START).tolist()
+        sim.stop(proc)
+    doc["gravity_residual_at_start"] = gravity_residual(sim.START).tolist()
     if not args.no_faults:
         doc["faults"] = faults(out)
     (out / "franka_loopback.json").write_text(json.dumps(doc, indent=1))

@@ -25,9 +25,6 @@ times.
 from __future__ import annotations
 
 import json
-import os
-import select
-import signal
 import subprocess
 import sys
 import threading
@@ -41,32 +38,12 @@ pytest.importorskip("pylibfranka", reason="the franka extra (pip install nsmc[fr
 pytest.importorskip("franky_sim", reason="the franka extra (pip install nsmc[franka])")
 
 from nsmc.cli import main  # noqa: E402
-from nsmc.deploy.franka import FR3_TAU_MAX, write_sim_model  # noqa: E402
+from nsmc.deploy import franky_sim as sim  # noqa: E402
+from nsmc.deploy.franka import FR3_TAU_MAX  # noqa: E402
 from nsmc.deploy.mcap_log import read_mcap  # noqa: E402
 from nsmc.experiments.config import load_config  # noqa: E402
 from nsmc.sim import SimulationResult  # noqa: E402
 
-#: franky-sim's initial pose (its constants.DEFAULT_INITIAL_JOINT_POS): the task starts
-#: there, as identification and the runner expect the arm at the reference's start
-START = [0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785]
-CONFIG = """\
-[plant]
-kind = "mujoco"
-xml = "fr3.xml"
-[controller]
-kind = "nsmc_recommended"
-{identification}
-[reference]
-kind = "quintic"
-waypoints = [{start}, {goal}]
-move_time = 1.0
-dwell = 0.5
-[sim]
-Ts = 0.001
-substeps = 1
-[run]
-duration = {duration}
-"""
 #: (poses identified, seconds served): the default run, and the full one (slow)
 RUNS = [pytest.param(1, 2.0, marks=pytest.mark.long, id="1pose-2s"),
         pytest.param(5, 10.0, marks=pytest.mark.slow, id="5poses-10s")]
@@ -74,72 +51,15 @@ WAIT = 60.0  # s: the longest the simulator may take to start
 
 
 def _config(folder: Path, duration: float = 2.0, ident: str | None = None) -> Path:
-    write_sim_model(folder / "fr3.xml")
-    goal = [q + 0.2 for q in START]
-    path = folder / ("fr3_sized.toml" if ident else "fr3.toml")
-    path.write_text(CONFIG.format(
-        identification=f'identification = "{ident}"' if ident else "",
-        start=START, goal=goal, duration=duration))
-    return path
-
-
-def _start_sim(verbose: bool = False) -> tuple[subprocess.Popen, str]:
-    """franky-sim on a loopback address of its own (its ports are fixed: 1337, 1338)."""
-    pid = os.getpid()
-    for attempt in range(1, 6):
-        host = f"127.{100 + pid % 100}.{(pid // 100) % 256}.{attempt}"
-        args = [sys.executable, "-m", "franky_sim.run_server", "-s", "mujoco",
-                "--hostname", host] + (["-v"] if verbose else [])
-        proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True, bufsize=1)
-        if _wait_line(proc, "Connect to the server", WAIT) is not None:
-            return proc, host
-        proc.kill()
-        proc.wait()
-    raise AssertionError("franky-sim did not start on any of 5 loopback addresses")
-
-
-def _wait_line(proc: subprocess.Popen, text: str, timeout: float) -> str | None:
-    assert proc.stdout is not None
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stdout], [], [], 0.1)
-        if ready:
-            line = proc.stdout.readline()
-            if not line:
-                return None
-            if text in line:
-                return line
-    return None
-
-
-def _drain(proc: subprocess.Popen) -> threading.Thread:
-    """Keep reading the simulator's output so that its pipe never fills."""
-    def run() -> None:
-        assert proc.stdout is not None
-        for _ in proc.stdout:
-            pass
-    th = threading.Thread(target=run, daemon=True)
-    th.start()
-    return th
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    return sim.write_task(folder, duration, ident, "fr3_sized" if ident else "fr3")
 
 
 @pytest.fixture(scope="module")
 def franka_sim():
-    proc, host = _start_sim()
-    _drain(proc)
+    proc, host = sim.start(timeout=WAIT)
+    sim.drain(proc)
     yield host
-    _stop(proc)
+    sim.stop(proc)
 
 
 def _rms(r: SimulationResult, window: tuple[float, float]) -> np.ndarray:
@@ -246,14 +166,14 @@ def test_no_franka_robot_is_one_line_and_writes_nothing(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_simulator_killed_serve_stops_on_the_libfranka_timeout(tmp_path, capsys):
-    proc, host = _start_sim(verbose=True)
+    proc, host = sim.start(verbose=True, timeout=WAIT)
     try:
         cfg = _config(tmp_path, duration=10.0)
         out = tmp_path / "serve"
         killed: list[float] = []
 
         def kill_when_moving() -> None:
-            if _wait_line(proc, "Motion started", WAIT) is not None:
+            if sim.wait_line(proc, sim.MOTION, WAIT) is not None:
                 time.sleep(1.0)
                 proc.kill()
                 killed.append(time.monotonic())
@@ -284,7 +204,7 @@ def test_simulator_killed_serve_stops_on_the_libfranka_timeout(tmp_path, capsys)
 def test_serve_killed_the_simulated_robot_holds_its_pose(tmp_path):
     import pylibfranka
 
-    proc, host = _start_sim(verbose=True)
+    proc, host = sim.start(verbose=True, timeout=WAIT)
     serve = None
     try:
         cfg = _config(tmp_path, duration=20.0)
@@ -292,8 +212,8 @@ def test_serve_killed_the_simulated_robot_holds_its_pose(tmp_path):
                 str(tmp_path / "serve"), "--move-to-start"]
         serve = subprocess.Popen([sys.executable, "-m", "nsmc.cli", *argv],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        assert _wait_line(proc, "Motion started", 3 * WAIT) is not None
-        _drain(proc)
+        assert sim.wait_line(proc, sim.MOTION, 3 * WAIT) is not None
+        sim.drain(proc)
         time.sleep(0.8)  # mid-move: the quintic runs from 0 to 1 s
         serve.kill()
         t_kill = time.monotonic()
