@@ -25,9 +25,9 @@ def pytest_collection_modifyitems(config, items):
 def controller_cases():
     """name -> factory of a fresh controller: every registered preset built for the paper
     arm by its own rule (configs, reproduce and sweeps build them the same way), plus
-    variants that exercise other code paths (switching functions, an inexact nominal
-    model, three joints)."""
-    from nsmc.controllers import NSMC, SMC, ComputedTorque, build_controller, presets
+    variants that exercise other code paths (an inexact nominal model, three joints; the
+    switching functions are presets: smc_sign, smc_sat, smc_sigmoid)."""
+    from nsmc.controllers import NSMC, ComputedTorque, build_controller, presets
     from nsmc.plants import TwoLinkArm
 
     arm = TwoLinkArm.paper()
@@ -41,8 +41,6 @@ def controller_cases():
         "nsmc_3_joints_per_joint": lambda: NSMC.for_joints(
             3, U_max=[300.0, 150.0, 50.0], nn2_increments="rate", nn1_bias=True,
             nn1_hidden="per_joint"),
-        "smc_sign": lambda: SMC(nominal=arm, switching="sign"),
-        "smc_sat": lambda: SMC(nominal=arm, switching="sat"),
         "computed_torque_mismatch": lambda: ComputedTorque(nominal=arm.scaled(0.9)),
     })
     return cases

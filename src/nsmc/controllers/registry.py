@@ -80,6 +80,9 @@ class Preset:
     build: Callable[..., Any]
     description: str = ""
     needs_model: bool = False  # it builds a nominal model (takes nominal_scale)
+    #: the preset this one is a variant of (the same class and sizing rule with one
+    #: hyperparameter fixed, e.g. ``smc_sign`` of ``smc``); None for a preset of its own
+    variant_of: str | None = None
 
 
 _BY_CLASS: dict[type[Any], ControllerSpec] = {}
@@ -122,15 +125,20 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
 
 
 def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
-                    description: str = "", needs_model: bool | None = None) -> None:
+                    description: str = "", needs_model: bool | None = None,
+                    variant_of: str | None = None) -> None:
     """Register ``name`` as a config kind building a ``cls`` for a plant:
-    ``build(plant, Ts, reference=..., **hyper)`` (see :class:`Preset`)."""
+    ``build(plant, Ts, reference=..., **hyper)`` (see :class:`Preset`). ``variant_of``:
+    the registered preset this one varies (``presets(variants=False)`` leaves it out)."""
+    if variant_of is not None and variant_of not in _PRESETS:
+        raise ValueError(f"preset {name!r}: variant_of {variant_of!r} is not a registered "
+                         f"preset")
     if not (isinstance(name, str) and name.isidentifier()):
         raise ValueError(f"preset name {name!r} must be an identifier")
     if needs_model is None:  # a class-level flag (an instance-level property: say it)
         flag = getattr(cls, "needs_model", False)
         needs_model = flag if isinstance(flag, bool) else False
-    _PRESETS[name] = Preset(name, cls, build, description, needs_model)
+    _PRESETS[name] = Preset(name, cls, build, description, needs_model, variant_of)
 
 
 def summary(obj: Any) -> str:
@@ -155,9 +163,11 @@ def controller_specs() -> dict[str, ControllerSpec]:
     return {s.kind: s for s in _BY_CLASS.values()}
 
 
-def presets() -> dict[str, Preset]:
-    """Every registered preset (config kind), by name, in registration order."""
-    return dict(_PRESETS)
+def presets(variants: bool = True) -> dict[str, Preset]:
+    """Every registered preset (config kind), by name, in registration order; with
+    ``variants=False`` only those of their own (the set a command runs when it runs
+    "every controller": the suite, any-arm's population baselines)."""
+    return {n: p for n, p in _PRESETS.items() if variants or p.variant_of is None}
 
 
 def preset(name: Any) -> Preset:

@@ -27,7 +27,7 @@ from .hyperparameters import (
 )
 from .layout import ParamLayout, Slot
 from .paper_values import PAPER_G_INIT, PAPER_K_INIT
-from .registry import register_controller
+from .registry import register_controller, register_preset
 from .sliding import equivalent_control_into, surface_into
 from .switching import SWITCHINGS, switch
 
@@ -152,3 +152,35 @@ class SMC(Controller):
             raise ConfigError("smc.G", v["G"].tolist(),
                               "velocity block G[:, m:] diagonal with positive entries")
         return param_layout(m).pack(v), np.zeros(1)
+
+
+# --------------------------------------------------------------------------------------
+# Presets: "smc" (the class's kind, h switching unless given) and one per switching
+# function, the names nsmc reproduce gives its classical SMC baselines
+# --------------------------------------------------------------------------------------
+register_preset("smc", SMC, SMC.build_for,
+                description="Classical SMC (14)-(18): U = U_eq + K sw(S) with the "
+                            "nominal-model U_eq (15), S = G E; sw = h (17)-(18) "
+                            "(switching = \"sigmoid\") unless `switching` is given: "
+                            "\"sign\" (16) or \"sat\" (sat(S/phi))")
+
+
+def _with_switching(switching: str) -> Any:
+    def build(plant: Any, Ts: float, /, *, reference: Any = None,
+              nominal_scale: float = 1.0, **hyper: Any) -> SMC:
+        given = hyper.pop("switching", switching)
+        if given != switching:
+            raise ConfigError("controller.switching", given,
+                              f"{switching!r}, the switching of smc_{switching} (kind = "
+                              f"\"smc\" takes any of {tuple(SWITCHINGS)})")
+        return SMC.build_for(plant, Ts, reference=reference, nominal_scale=nominal_scale,
+                             switching=switching, **hyper)
+    return build
+
+
+_U_C = {"sign": "K sign(S) (16)", "sat": "K sat(S/phi)", "sigmoid": "K h(S) (17)-(18)"}
+for _sw in SWITCHINGS:
+    register_preset(f"smc_{_sw}", SMC, _with_switching(_sw), variant_of="smc",
+                    description=f"Classical SMC with U_c = {_U_C[_sw]}: smc with "
+                                f"switching = \"{_sw}\", sized the same (nsmc "
+                                f"reproduce's name for it)")

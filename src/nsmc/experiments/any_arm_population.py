@@ -45,7 +45,7 @@ def _baseline_saturation(preset: Any, ident: Any, cycles: int) -> dict[str, Any]
     opts = SimOptions(Ts=preset.Ts)
     duration = (math.ceil(cycles * preset.period / preset.Ts - 1e-6) + 1) * preset.Ts
     out: dict[str, Any] = {}
-    for name in presets():
+    for name in presets(variants=False):
         if name in NSMC_PRESETS:
             continue
         try:

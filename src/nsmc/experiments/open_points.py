@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from ..cli_format import HelpFormatter
-from ..controllers import NSMC, SMC
+from ..controllers import NSMC
 from ..controllers.nsmc import recommended_sizing
+from ..controllers.registry import build_controller
 from ..errors import ConfigError
 from ..io import atomic_write_text, output_folder
 from ..plants import TwoLinkArm
@@ -27,6 +28,8 @@ from ..trajectories import final_cycle, paper_reference
 from .cold_start import say_if_compiling
 from .pipeline import Scenario, scenario_metrics
 
+#: the study's reference rows: the controller presets of those names
+REFERENCES = ("nsmc_recommended_model_free", "smc_sign")
 RATE = {"nn2_increments": "rate"}
 NN1 = {"nn1_bias": True, "input_max": (1.5, 3.0), "U_max": (100.0, 40.0)}
 #: NSMC.recommended() on the paper arm: the sizing rule's values
@@ -54,7 +57,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                   {**RATE, "U_max": (100.0, 40.0)}),
     "rate_nn1": ("rate + biases + reference maxima + U_max (100, 40), mu = 0.04",
                  {**RATE, **NN1}),
-    "rate_nn1_mu0.2": ("rate_nn1 with mu = 0.2 (the recommended preset of release 1)",
+    "rate_nn1_mu0.2": ("rate_nn1 with mu = 0.2 (an earlier recommended preset)",
                        {**RATE, **NN1, "mu": 0.2}),
     "recommended": ("NSMC.recommended(): the sizing rule (K 0.8 tau_max, NN1 scale "
                     "0.75 tau_max, per-joint hidden groups, Z by the reference's maxima, rate, "
@@ -132,8 +135,8 @@ def run_study(duration: float = 100.0, variants: list[str] | None = None, seed: 
         return row
 
     rows: dict[str, Any] = {}
-    refs = {"smc_model_free": NSMC.model_free(),
-            "smc_sign": SMC(nominal=TwoLinkArm.paper(), switching="sign")}
+    # built as a config builds these presets for this arm
+    refs = {n: build_controller(n, arm, opts.Ts, reference=ref) for n in REFERENCES}
     jobs = [(n, refs[n], "reference") for n in refs] + \
            [(n, NSMC.paper(**VARIANTS[n][1]), VARIANTS[n][0]) for n in names]
     iterator: Any = jobs
@@ -144,7 +147,7 @@ def run_study(duration: float = 100.0, variants: list[str] | None = None, seed: 
         iterator = tqdm(jobs, desc="study", unit="run")
     for name, ctrl, desc in iterator:
         rows[name] = {"description": desc, **measure(name, ctrl)}
-    mf = np.asarray(rows["smc_model_free"]["rms_error"])
+    mf = np.asarray(rows["nsmc_recommended_model_free"]["rms_error"])
     sign = np.asarray(rows["smc_sign"]["chattering_index"])
     for row in rows.values():
         if "rms_error" in row:

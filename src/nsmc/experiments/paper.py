@@ -13,7 +13,9 @@ built by name with :meth:`PaperScenario.controller`:
 ``computed_torque``
     Computed torque with the nominal model.
 ``smc_sign``, ``smc_sat``, ``smc_sigmoid``
-    Classical SMC (14)-(18) with the nominal model's U_eq (15), G = G_init, K = K_init.
+    Classical SMC (14)-(18) with the nominal model's U_eq (15), G = G_init, K = K_init:
+    the presets of those names (``smc`` with that ``switching``; ``smc`` itself is
+    ``smc_sigmoid``).
 ``smc_model_free``
     U = K h(G E) with the same fixed gains and no equivalent control (both networks
     frozen): the SMC the paper's NSMC improves on without a model.
@@ -55,9 +57,8 @@ import numpy as np
 
 from .. import __version__, plots
 from .. import metrics as mt
-from ..controllers import NSMC, PD, SMC, ComputedTorque, Controller
+from ..controllers import NSMC, PD, ComputedTorque, Controller
 from ..controllers.nsmc import MODEL_FREE
-from ..controllers.paper_values import PAPER_G_INIT, PAPER_K_INIT
 from ..controllers.registry import build_controller, presets
 from ..errors import ConfigError
 from ..figures import FigureContext, figure_group, register_figure
@@ -189,9 +190,9 @@ class PaperScenario:
             return PD.with_bandwidth(inertia, self.pd_bandwidth, zeta=1.0)
         if name == "computed_torque":
             return ComputedTorque(nominal=self.nominal())
-        if name in ("smc_sign", "smc_sat", "smc_sigmoid"):
-            return SMC(nominal=self.nominal(), switching=name[4:], G=PAPER_G_INIT,
-                       K=PAPER_K_INIT)
+        if name in ("smc_sign", "smc_sat", "smc_sigmoid"):  # the presets: G_init, K_init
+            return build_controller(name, self.plant(), self.Ts,
+                                    nominal_scale=self.nominal_scale)
         if name == "smc_model_free":  # the faithful form's twin: the published gains
             return NSMC.paper(Ts=self.Ts, **MODEL_FREE)
         if name == "nsmc":

@@ -9,12 +9,14 @@ The grid is arm x scenario x controller x seed:
   :func:`nsmc.plants.population`), each of its arms recorded with the spec that
   regenerates it (:func:`expand_arms`);
 * scenarios: the suite-scenario registry (:mod:`.suite_scenarios`);
-* controllers: every registered preset (:func:`nsmc.controllers.registry.presets`),
-  each built for the arm by its own sizing rule from the arm's limits and reference
-  (no per-arm tuning). A controller that cannot be built for an arm (a ConfigError of
-  its sizing rule) and a scenario that cannot apply to it are *not applicable* cells
-  with the reason; a scenario that changes only the nominal model (``model_only``) is
-  run by the model-based controllers only, the others' nominal runs standing for it;
+* controllers: every registered preset (:func:`nsmc.controllers.registry.presets`)
+  but the variants of another (``smc_sign``, ``smc_sat``, ``smc_sigmoid``: ``smc`` with
+  its switching fixed; run when named), each built for the arm by its own sizing rule
+  from the arm's limits and reference (no per-arm tuning). A controller that cannot be
+  built for an arm (a ConfigError of its sizing rule) and a scenario that cannot apply
+  to it are *not applicable* cells with the reason; a scenario that changes only the
+  nominal model (``model_only``) is run by the model-based controllers only, the
+  others' nominal runs standing for it;
 * seeds: Monte Carlo run ``s`` draws its initial error from seed ``s``
   (:func:`.suite_scenarios.initial_error`), resets the controller's learned state
   with ``s`` and seeds the sensor noise with ``s``.
@@ -574,6 +576,13 @@ def _write_run(out: Path, sc: Scenario, r: SimulationResult, wall: float, how: s
 
 
 # --- running -------------------------------------------------------------------------
+def default_controllers() -> list[str]:
+    """The controllers of a suite that names none: every registered preset that is not a
+    variant of another (``smc_sign`` and its siblings are ``smc`` with the switching
+    fixed)."""
+    return list(presets(variants=False))
+
+
 def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
               scenarios: Sequence[str] | None = None,
               controllers: Sequence[str] | None = None, mode: Mode = FULL,
@@ -583,7 +592,8 @@ def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
     """Run (or resume) the suite into ``out_dir``; returns the suite document.
 
     ``arms``: registered names and ``population:N[:SEED]`` items (:func:`expand_arms`);
-    ``scenarios``, ``controllers``: names (None: every registered one).
+    ``scenarios``, ``controllers``: names (None: every registered one; for controllers
+    every preset that is not a variant of another, ``presets(variants=False)``).
     ``effort_budget``: the leaderboard's budget factor (None: :attr:`Plan.effort_budget`).
     """
     out = output_folder(out_dir)
@@ -591,7 +601,7 @@ def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
     check_effort_budget(effort_budget)
     arm_names = expand_arms(arms)
     scen_names = list(scenarios) if scenarios is not None else list(suite_scenarios())
-    ctrl_names = list(controllers) if controllers is not None else list(presets())
+    ctrl_names = list(controllers) if controllers is not None else default_controllers()
     t_start = time.perf_counter()
     p = plan(arm_names, scen_names, ctrl_names, mode)
     if effort_budget is not None:
@@ -783,7 +793,8 @@ def register(sub: Any) -> None:
     p.add_argument("--scenarios", metavar="A,B,...", default=None,
                    help="comma-separated scenarios (default: all)")
     p.add_argument("--controllers", metavar="A,B,...", default=None,
-                   help="comma-separated controller presets (default: every registered one)")
+                   help="comma-separated controller presets (default: every registered one "
+                        "that is not a variant of another, e.g. not smc_sign)")
     p.add_argument("--seeds", metavar="N", type=int, default=None,
                    help="Monte Carlo runs per cell (default: the mode's)")
     p.add_argument("--effort-budget", metavar="K", type=float, default=None,
@@ -811,7 +822,8 @@ def _main(args: argparse.Namespace) -> int:
     expand_arms(arms)  # refused here, before anything runs
     check_effort_budget(args.effort_budget)
     scenarios = parse_names(args.scenarios, list(suite_scenarios()), "--scenarios")
-    controllers = parse_names(args.controllers, list(presets()), "--controllers")
+    controllers = (None if args.controllers is None  # default_controllers()
+                   else parse_names(args.controllers, list(presets()), "--controllers"))
     mode = mode_from_args(args)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "an integer >= 1")
