@@ -164,9 +164,10 @@ def test_study_end_to_end_writes_the_requested_rows(tmp_path, capsys):
     capsys.readouterr()
     study = json.loads((out / "study.json").read_text())
     # the two comparison references, then the requested variants in order
-    assert list(study["rows"]) == ["smc_model_free", "smc_sign", "faithful", "recommended"]
+    assert list(study["rows"]) == ["nsmc_recommended_model_free", "smc_sign", "faithful",
+                                   "recommended"]
     assert study["window"] == [4.0, 8.0] and study["duration"] == 8.0
-    mf = np.asarray(study["rows"]["smc_model_free"]["rms_error"])
+    mf = np.asarray(study["rows"]["nsmc_recommended_model_free"]["rms_error"])
     for name, row in study["rows"].items():
         assert row["success"], (name, row["message"])
         rms = np.asarray(row["rms_error"])
