@@ -74,7 +74,7 @@ def test_metrics_json_shape(quick):
         for k in CONTROLLER_KEYS[2:]:
             assert isinstance(c[k], list) and len(c[k]) == 2, (name, k)
             assert all(x is None or isinstance(x, float | int) for x in c[k])
-    assert doc["controllers"]["pd"]["ueq_correlation"] == [None, None]
+    assert doc["controllers"]["pd_bandwidth"]["ueq_correlation"] == [None, None]
     ids = {(c["id"], c.get("controller")) for c in doc["claims"]}
     for v in NSMC_VARIANTS:
         assert {(f"C{i}", v) for i in range(1, 7)} <= ids

@@ -23,11 +23,6 @@ from nsmc.trajectories import paper_reference
 
 PAPER = PaperScenario(duration=QUICK_DURATION)
 REPRODUCE = [s.name for s in PAPER.scenarios() if s.variant_of is None]
-#: reproduce's pd is the paper comparison's PD (poles at 20 rad/s on diag M(0): Kp =
-#: (1583, 78.4)), the preset pd the rule Kp = 8 tau_max, Kd = 0.4 tau_max (4000, 1600);
-#: giving one of them another name changes either reproduce's recorded keys or every
-#: other command's pd. Strict: this fails once they agree.
-KNOWN_CLASH = {"pd"}
 
 
 def torques(controller, n: int = 200, seed: int = 0) -> np.ndarray:
@@ -60,10 +55,7 @@ def test_reproduce_names_are_the_comparison_set():
     assert len(REPRODUCE) == len(set(REPRODUCE))
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(strict=True, reason="reproduce's pd is the "
-                                            "bandwidth PD, the preset pd another rule"))
-    if n in KNOWN_CLASH else n for n in REPRODUCE])
+@pytest.mark.parametrize("name", REPRODUCE)
 def test_every_reproduce_name_builds_the_controller_reproduce_runs(name):
     assert name in presets(), f"reproduce prints {name!r}, which no config can name"
     ours, theirs = PAPER.controller(name), as_config_builds(name)
@@ -76,7 +68,7 @@ def test_every_suite_controller_on_the_paper_arm_is_what_a_config_and_reproduce_
     run = suite.suite_run("paper", "nominal", name)
     tau = torques(run.controller)
     assert np.array_equal(tau, torques(as_config_builds(name)))
-    if name in REPRODUCE and name not in KNOWN_CLASH:  # the same name in both commands
+    if name in REPRODUCE:  # the same name in both commands
         assert np.array_equal(tau, torques(PAPER.controller(name)))
 
 
@@ -88,10 +80,12 @@ def test_the_suite_leaves_out_only_the_variants_and_runs_them_when_named():
     assert named.get_params()["switching"] == "sat"
 
 
-def test_the_pd_clash_is_what_the_docs_say():
-    """The one name that is two controllers: reproduce's pd and the preset pd differ in
-    their gains exactly as KNOWN_CLASH states (so its xfail is this, not another fault)."""
-    ours, theirs = PAPER.controller("pd").get_params(), as_config_builds("pd").get_params()
+def test_reproduces_pd_is_the_bandwidth_preset_and_not_the_preset_pd():
+    """reproduce's PD places the poles at 20 rad/s on diag M(0) (Kp = (1583, 78.4)) and
+    is named for it; the preset pd is the torque-limit rule (Kp = 8 tau_max)."""
+    assert "pd" not in REPRODUCE and "pd_bandwidth" in REPRODUCE
+    ours, theirs = (PAPER.controller("pd_bandwidth").get_params(),
+                    as_config_builds("pd").get_params())
     assert np.allclose(ours["Kp"], [1582.8, 78.4]) and np.allclose(theirs["Kp"], [4000, 1600])
 
 

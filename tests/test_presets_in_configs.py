@@ -21,13 +21,15 @@ QUINTIC = {
     "panda": "[[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785], "
              "[0.1, -0.685, 0.1, -2.256, 0.1, 1.671, 0.885]]",
 }
-BUILT_IN = ("pd", "computed_torque", "smc", "smc_sign", "smc_sat", "smc_sigmoid", "nsmc",
+BUILT_IN = ("pd", "pd_bandwidth", "computed_torque", "smc", "smc_sign", "smc_sat",
+            "smc_sigmoid", "nsmc",
             "nsmc_recommended", "smc_model_free", "nsmc_recommended_model_free",
             "super_twisting", "super_twisting_model", "adaptive_smc", "adaptive_smc_model",
             "terminal_smc", "slotine_li", "rbf_smc", "fel")
 # one bad value per preset: (TOML line, the field the error must name)
 BAD = {
     "pd": ('Kp = "stiff"', "Kp"),
+    "pd_bandwidth": ("bandwidth = -20.0", "bandwidth"),
     "computed_torque": ("Kd = -1.0", "Kd"),
     "smc": ('switching = "tanh"', "switching"),
     "smc_sign": ('switching = "sat"', "switching"),  # the preset fixes it

@@ -91,7 +91,7 @@ def test_bad_scenario_raises_config_error(kw):
 
 def test_controllers_by_name():
     sc = PaperScenario(duration=8.0, nominal_scale=1.3)
-    kinds = {"pd": PD, "computed_torque": ComputedTorque, "smc_sign": SMC, "smc_sat": SMC,
+    kinds = {"pd_bandwidth": PD, "computed_torque": ComputedTorque, "smc_sign": SMC, "smc_sat": SMC,
              "smc_sigmoid": SMC, "smc_model_free": NSMC, "nsmc": NSMC,
              "nsmc_recommended": NSMC, "nsmc_recommended_model_free": NSMC}
     assert set(kinds) == set(CONTROLLERS)
@@ -118,7 +118,7 @@ def test_controllers_by_name():
 
 def test_pd_poles_at_the_chosen_bandwidth():
     sc = PaperScenario(duration=8.0, pd_bandwidth=20.0)
-    p = sc.controller("pd").get_params()
+    p = sc.controller("pd_bandwidth").get_params()
     inertia = np.diag(sc.plant().mass_matrix(np.zeros(2)))
     for i in range(2):
         roots = np.roots([inertia[i], p["Kd"][i], p["Kp"][i]])
@@ -429,8 +429,8 @@ def test_metrics_document_shape(doc):
         assert keys <= set(c), name
         for k in keys - {"success", "message"}:
             assert len(c[k]) == 2, (name, k)
-    assert doc["controllers"]["pd"]["ueq_correlation"] == [None, None]
-    assert doc["controllers"]["pd"]["reaching_time"] == [None, None]
+    assert doc["controllers"]["pd_bandwidth"]["ueq_correlation"] == [None, None]
+    assert doc["controllers"]["pd_bandwidth"]["reaching_time"] == [None, None]
     assert all(x is not None for x in doc["controllers"]["nsmc"]["ueq_correlation"])
     assert set(doc["controllers"]["nsmc"]["payload"]) >= {"rms_error", "success"}
 

@@ -9,7 +9,7 @@ import numpy as np
 from ..compiled import kernel
 from ..errors import ConfigError
 from .base import Controller, as_matrix, joint_count
-from .registry import register_controller
+from .registry import register_controller, register_preset
 
 
 # p = [m, Kp (m), Kd (m)]
@@ -105,3 +105,33 @@ class PD(Controller):
         m = joint_count("pd", self.n_joints)
         Kp, Kd = pd_gains("pd", self.Kp, self.Kd, m)
         return np.concatenate([[m], Kp, Kd]), np.zeros(1)
+
+
+def _bandwidth_build(plant: Any, Ts: float, /, *, reference: Any = None,
+                     nominal_scale: float = 1.0, bandwidth: float = 20.0, zeta: float = 1.0,
+                     **hyper: Any) -> PD:
+    """PD with each joint's poles at ``bandwidth`` rad/s (damping ``zeta``) for the
+    joint inertias diag M(0) of ``plant``: Kp = I w^2, Kd = 2 zeta I w (the paper
+    comparison's PD, :meth:`PD.with_bandwidth`). Kp or Kd given in ``hyper`` replace
+    the sized ones."""
+    mass = getattr(plant, "mass_matrix", None)
+    if not callable(mass):
+        raise ConfigError("controller.kind", "pd_bandwidth",
+                          "a plant with a mass matrix (diag M(0) sizes the gains)")
+    if not (isinstance(bandwidth, int | float) and not isinstance(bandwidth, bool)
+            and np.isfinite(bandwidth) and bandwidth > 0):
+        raise ConfigError("controller.bandwidth", bandwidth, "a frequency > 0 (rad/s)")
+    if not (isinstance(zeta, int | float) and not isinstance(zeta, bool)
+            and np.isfinite(zeta) and zeta > 0):
+        raise ConfigError("controller.zeta", zeta, "a damping ratio > 0")
+    inertia = np.diag(np.asarray(mass(np.zeros(int(plant.n_joints))), float))
+    pd = PD.with_bandwidth(inertia, float(bandwidth), zeta=float(zeta))
+    if not hyper:
+        return pd
+    return PD(**{"n_joints": pd.n_joints, "Kp": pd.Kp, "Kd": pd.Kd, **hyper})
+
+
+register_preset("pd_bandwidth", PD, _bandwidth_build, variant_of="pd",
+                sizing_keys=("bandwidth", "zeta"),
+                description="PD with poles at a bandwidth (default 20 rad/s, critically "
+                            "damped) for the plant's joint inertias diag M(0)")

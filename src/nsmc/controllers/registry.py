@@ -83,6 +83,9 @@ class Preset:
     #: the preset this one is a variant of (the same class and sizing rule with one
     #: hyperparameter fixed, e.g. ``smc_sign`` of ``smc``); None for a preset of its own
     variant_of: str | None = None
+    #: keys of the sizing rule itself that ``build`` takes beside ``cls``'s (e.g. a
+    #: bandwidth the gains are placed at)
+    sizing_keys: tuple[str, ...] = ()
 
 
 _BY_CLASS: dict[type[Any], ControllerSpec] = {}
@@ -126,10 +129,11 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
 
 def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
                     description: str = "", needs_model: bool | None = None,
-                    variant_of: str | None = None) -> None:
+                    variant_of: str | None = None, sizing_keys: tuple[str, ...] = ()) -> None:
     """Register ``name`` as a config kind building a ``cls`` for a plant:
     ``build(plant, Ts, reference=..., **hyper)`` (see :class:`Preset`). ``variant_of``:
-    the registered preset this one varies (``presets(variants=False)`` leaves it out)."""
+    the registered preset this one varies (``presets(variants=False)`` leaves it out);
+    ``sizing_keys``: config keys of the sizing rule that ``build`` takes."""
     if variant_of is not None and variant_of not in _PRESETS:
         raise ValueError(f"preset {name!r}: variant_of {variant_of!r} is not a registered "
                          f"preset")
@@ -138,7 +142,8 @@ def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
     if needs_model is None:  # a class-level flag (an instance-level property: say it)
         flag = getattr(cls, "needs_model", False)
         needs_model = flag if isinstance(flag, bool) else False
-    _PRESETS[name] = Preset(name, cls, build, description, needs_model, variant_of)
+    _PRESETS[name] = Preset(name, cls, build, description, needs_model, variant_of,
+                            tuple(sizing_keys))
 
 
 def summary(obj: Any) -> str:
@@ -212,7 +217,7 @@ def build_controller(name: str, plant: Any, Ts: float, /, reference: Any = None,
 def _build_checked(p: Preset, plant: Any, Ts: float, reference: Any, hyper: dict[str, Any],
                    **extra: Any) -> Any:
     known = [k for k in p.cls.param_names() if k not in ("nominal", "n_joints")]
-    keys = ["nominal_scale"] if p.needs_model else []
+    keys = (["nominal_scale"] if p.needs_model else []) + list(p.sizing_keys)
     for k, v in hyper.items():
         if k not in known and k not in keys:
             raise ConfigError(f"controller.{k}", v,

@@ -6,7 +6,7 @@ period 4 s), the "deliberately introduced" initial error (0.1, 0.1) rad, the sam
 timing (Ts = 2 ms, torque held over 4 RK4 substeps) and the set of controllers compared,
 built by name with :meth:`PaperScenario.controller`:
 
-``pd``
+``pd_bandwidth``
     Independent-joint PD with poles at ``pd_bandwidth`` (default 20 rad/s, critically
     damped) for the joint inertias diag M(0): the same bandwidth as the sliding surfaces
     S_i = 20 e_i + e_i' of G_init and as the computed-torque outer loop.
@@ -57,7 +57,7 @@ import numpy as np
 
 from .. import __version__, plots
 from .. import metrics as mt
-from ..controllers import NSMC, PD, ComputedTorque, Controller
+from ..controllers import NSMC, ComputedTorque, Controller
 from ..controllers.nsmc import MODEL_FREE
 from ..controllers.registry import build_controller, presets
 from ..errors import ConfigError
@@ -75,7 +75,7 @@ DEFAULT_DURATION = 200.0
 # Simulated time of ``nsmc reproduce --quick``, s: two reference cycles.
 QUICK_DURATION = 8.0
 
-CONTROLLERS = ("pd", "computed_torque", "smc_sign", "smc_sat", "smc_sigmoid",
+CONTROLLERS = ("pd_bandwidth", "computed_torque", "smc_sign", "smc_sat", "smc_sigmoid",
                "smc_model_free", "nsmc", "nsmc_recommended", "nsmc_recommended_model_free")
 # the literature baselines NSMC is measured against (docs/baselines.md), each built for
 # the paper arm by its own sizing rule
@@ -185,9 +185,8 @@ class PaperScenario:
 
     def controller(self, name: str) -> Controller:
         """A fresh controller of the comparison set, by name (see module docstring)."""
-        if name == "pd":
-            inertia = np.diag(self.plant().mass_matrix(np.zeros(2)))
-            return PD.with_bandwidth(inertia, self.pd_bandwidth, zeta=1.0)
+        if name == "pd_bandwidth":  # the preset: poles at pd_bandwidth on diag M(0)
+            return build_controller(name, self.plant(), self.Ts, bandwidth=self.pd_bandwidth)
         if name == "computed_torque":
             return ComputedTorque(nominal=self.nominal())
         if name in ("smc_sign", "smc_sat", "smc_sigmoid"):  # the presets: G_init, K_init
