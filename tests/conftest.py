@@ -56,3 +56,41 @@ def pytest_generate_tests(metafunc):
         if arg in metafunc.fixturenames:
             cases = {n: f for n, f in controller_cases().items() if keep(f)}
             metafunc.parametrize(arg, list(cases.values()), ids=list(cases))
+
+
+# --- registrations: no test leaves one behind ----------------------------------------------
+# The built-in registrations, made at import by the package's own modules, are the
+# baseline (taken before any test module is imported). A test module that registers at
+# import undoes it after its registrations (registries.ModuleRegistrations); a test
+# that registers inside a test asks for ``registrations_restored``; any other leftover
+# fails the test that left it (and is undone, so that it cannot leak into later tests).
+import registries  # noqa: E402  (after MPLBACKEND: the registrants include the plots)
+
+registries.import_registrants()
+_BASELINE = registries.snapshot()
+
+
+def pytest_collection_finish(session):
+    found = registries.changes(_BASELINE, registries.snapshot())
+    session.config.stash[registries.COLLECTION_LEAKS] = found
+    if found:
+        registries.restore(_BASELINE)
+
+
+@pytest.fixture
+def registrations_restored():
+    """The registries (and the user modules loaded from files) put back after the test."""
+    with registries.restored():
+        yield
+
+
+@pytest.fixture(autouse=True)
+def _no_registration_left_behind():
+    before = registries.snapshot()
+    yield
+    found = registries.changes(before, registries.snapshot())
+    if found:
+        registries.restore(before)
+        pytest.fail("the test left registrations behind (undone now): " + "; ".join(found)
+                    + ". Ask for the fixture registrations_restored (tests/conftest.py).",
+                    pytrace=False)

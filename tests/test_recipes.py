@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from registries import ModuleRegistrations
 
 from nsmc.cli import main
 from nsmc.compiled import kernel
@@ -32,6 +33,16 @@ from nsmc.plants import PlantBase, TwoLinkArm
 from nsmc.plots import fig_joint_signals
 from nsmc.sim import SimOptions, simulate, simulate_batch
 from nsmc.trajectories import paper_reference
+
+# the recipes register at import, as a user's module does; for this module's tests only
+# (taken out again at the end of the module, put in by the fixture below)
+_OWN = ModuleRegistrations()
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _recipes_registered():
+    with _OWN.applied():
+        yield
 
 
 # --- recipe 1: a controller ------------------------------------------------------------
@@ -214,3 +225,6 @@ def test_loop_options_still_apply_to_a_new_controller():
     cmd = np.clip(r.diagnostics["u_cmd"], -ARM.tau_max, ARM.tau_max)
     assert np.array_equal(r.u[1:], cmd[:-1]) and np.all(r.u[0] == 0.0)
     assert np.any(np.abs(r.diagnostics["u_cmd"]) > ARM.tau_max)  # saturation did act
+
+
+_OWN.stop()

@@ -33,8 +33,9 @@ REFERENCE = ('[reference]\nkind = "sinusoid"\namplitude = [0.5, 0.4]\n'
 
 
 @pytest.fixture
-def user_dir(tmp_path):
-    """A folder outside the package holding the user's two modules."""
+def user_dir(tmp_path, registrations_restored):
+    """A folder outside the package holding the user's two modules (what they register
+    is undone after the test)."""
     for name in ("vertical_arm.py", "soft_pd.py"):
         shutil.copy(EXAMPLES / name, tmp_path / name)
     return tmp_path
@@ -132,10 +133,8 @@ def test_plugin_makes_a_plant_kind_known(user_dir, monkeypatch, capsys):
     cfg.write_text('[plant]\nkind = "my_vertical_arm"\n[controller]\nkind = "pd"\n'
                    + REFERENCE + "[run]\nduration = 1.0\n")
     args = ["run", str(cfg), "--out", str(user_dir / "o"), "--no-progress"]
-    if "my_vertical_arm" not in __import__("nsmc.experiments.config").experiments.config \
-            .PLANT_KINDS:  # not yet registered by an earlier test in this process
-        assert main(args) == 2
-        assert "plant.kind = 'my_vertical_arm' is not allowed" in capsys.readouterr().err
+    assert main(args) == 2  # no earlier test left it registered (tests/conftest.py)
+    assert "plant.kind = 'my_vertical_arm' is not allowed" in capsys.readouterr().err
     assert main(["--plugin", str(user_dir / "kinds.py")] + args) == 0
     assert str((user_dir / "kinds.py").resolve()) in __import__("os").environ[ENV_VAR]
 

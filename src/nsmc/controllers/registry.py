@@ -133,6 +133,23 @@ def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
     _PRESETS[name] = Preset(name, cls, build, description, needs_model)
 
 
+def unregister_controller(kind: str) -> None:
+    """Remove controller ``kind`` (every class registered under it) and the presets that
+    build those classes; a no-op for an unknown kind. The undo of
+    :func:`register_controller`, for a host of plugins or a test that registered its
+    own (tests/conftest.py restores the registries after every test)."""
+    classes = [c for c, s in _BY_CLASS.items() if s.kind == kind]
+    for c in classes:
+        del _BY_CLASS[c]
+    for name in [n for n, p in _PRESETS.items() if p.cls in classes]:
+        del _PRESETS[name]
+
+
+def unregister_preset(name: str) -> None:
+    """Remove preset ``name`` (a no-op if unknown): the undo of :func:`register_preset`."""
+    _PRESETS.pop(name, None)
+
+
 def summary(obj: Any) -> str:
     """The first sentence of ``obj``'s docstring (its first paragraph up to a full stop
     that ends a sentence, "et al." not counted), without the stop."""

@@ -159,6 +159,12 @@ def register_suite_scenario(name: str, description: str, apply: Callable[..., An
     return decorate(apply) if apply is not None else decorate
 
 
+def unregister_suite_scenario(name: str) -> None:
+    """Remove scenario ``name`` (a no-op if unknown): the undo of
+    :func:`register_suite_scenario`."""
+    _SCENARIOS.pop(name, None)
+
+
 def suite_scenarios() -> dict[str, SuiteScenario]:
     """Every registered scenario, in registration order."""
     return dict(_SCENARIOS)

@@ -94,6 +94,11 @@ def register_arm(preset: ArmPreset) -> ArmPreset:
     return preset
 
 
+def unregister_arm(name: str) -> None:
+    """Remove the arm ``name`` (a no-op if unknown): the undo of :func:`register_arm`."""
+    _ARMS.pop(name, None)
+
+
 def arms() -> dict[str, ArmPreset]:
     """The registered arms, name -> preset, in registration order (a copy)."""
     return dict(_ARMS)
