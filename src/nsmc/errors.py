@@ -31,6 +31,14 @@ def real_array(field: str, value: Any, allowed: str) -> np.ndarray:
         a = np.asarray(value)
     except (TypeError, ValueError):  # ragged rows
         raise ConfigError(field, value, allowed) from None
-    if a.dtype.kind not in "iuf":
+    if a.dtype.kind not in "iuf" or holds_bool(value):
         raise ConfigError(field, value, allowed)
     return a.astype(float)
+
+
+def holds_bool(value: Any) -> bool:
+    """A true or false anywhere in nested lists or tuples (numpy would read [True, 2.0]
+    as the numbers [1.0, 2.0])."""
+    if isinstance(value, bool | np.bool_):
+        return True
+    return isinstance(value, list | tuple) and any(holds_bool(v) for v in value)

@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers.registry import build_controller, preset
-from ..errors import ConfigError
+from ..errors import ConfigError, holds_bool
 from ..plants import TwoLinkArm, TwoLinkArmParams, VariantPlant
 from ..plugins import load_module, load_object
 from ..sim import SimOptions
@@ -118,7 +118,7 @@ def _real_array(v: Any) -> np.ndarray:
     """A float array from nested lists of real numbers (ValueError if ragged or not
     numbers: numpy would take "1.5" or true)."""
     a = np.asarray(v)  # ValueError if ragged
-    if a.dtype.kind not in "iuf":
+    if a.dtype.kind not in "iuf" or holds_bool(v):
         raise ValueError(f"not numbers: {v!r}")
     return a.astype(float)
 
