@@ -405,6 +405,8 @@ class SlotineLi(Controller):
         lam = self._positive("Lambda", self.Lambda, m)
         K_D = self._positive("K_D", self.K_D, m)
         cv = self._number("coulomb_velocity", self.coulomb_velocity)
+        # checked even where a given Gamma leaves it unused (sized_gamma reads it)
+        self._number("adaptation_time", self.adaptation_time, positive=True)
         if self.Gamma is None:
             gam = self.sized_gamma(None)
         else:
