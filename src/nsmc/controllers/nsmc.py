@@ -169,7 +169,10 @@ HYPERPARAMETERS = HyperparameterTable("nsmc", [
     Hyperparameter("learn_nn1", True, Flag(), "NN1 learns (25), (29)", "learn_nn1"),
     Hyperparameter("adapt_nn2", True, Flag(), "G and K adapt (37)-(42); with use_nn1 "
                    "false: the fixed-gain SMC U = K h(G E)", "adapt_nn2"),
-    Hyperparameter("weight_init", 0.01, at_least(0.0), "NN1's weights start uniform in "
+    Hyperparameter("weight_init", 0.01,
+                   # (numpy's uniform(-w, w) overflows for w beyond ~9e307)
+                   Real(lambda x: 0.0 <= x <= 1e300, f"a number in [0, {1e300:g}]"),
+                   "NN1's weights start uniform in "
                    "[-w, w] from the seed"),
     Hyperparameter("nn1_step", "plain", Choice(NN1_STEPS), "NN1's step: plain mu, "
                    "normalised by each layer's input, or bounded by the sliding rate",
