@@ -27,6 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..compiled import KernelRef
 from ..errors import ConfigError
 
@@ -224,4 +226,23 @@ def _build_checked(p: Preset, plant: Any, Ts: float, reference: Any, hyper: dict
         if k not in known and k not in keys:
             raise ConfigError(f"controller.{k}", v,
                               f"a known key: {', '.join(['kind', *keys, *known])}")
-    return p.build(plant, Ts, reference=reference, **extra, **hyper)
+    c = p.build(plant, Ts, reference=reference, **extra, **hyper)
+    # what runs is what the caller gave: a preset that fixes a key (the model-free twins
+    # fix their networks off) must not drop a given value silently
+    params = c.get_params()
+    for k, v in hyper.items():
+        if k in params and not _same_value(params[k], v):
+            raise ConfigError(f"controller.{k}", v, f"left out: kind {p.name!r} sets it "
+                                                    f"({k} = {params[k]!r})")
+    return c
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    """``a`` and ``b`` are the same hyperparameter value (an array and its list, 2 and
+    2.0; a string or flag only itself)."""
+    if isinstance(a, str | bool | np.bool_) or isinstance(b, str | bool | np.bool_):
+        return type(a) is type(b) and a == b
+    try:
+        return bool(np.array_equal(np.asarray(a, float), np.asarray(b, float), equal_nan=True))
+    except (TypeError, ValueError):
+        return a is b
