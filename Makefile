@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 
-.PHONY: demo test test-all bench bench-compare lint docs docs-check clean
+.PHONY: demo test test-all fuzz bench bench-compare lint docs docs-check clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -25,6 +25,16 @@ test: $(STAMP)  ## the whole default test suite
 
 test-all: $(STAMP)  ## including slow studies
 	$(BIN)/python -m pytest -q $(XDIST) --runslow
+
+# the property-based fuzzing of every option (tests/test_fuzz_options.py) with
+# FUZZ_EXAMPLES examples per property instead of the default suite's small sample; the
+# tally (inputs, refusals, tracebacks, invalid values accepted) in results/fuzz.json
+FUZZ_EXAMPLES ?= 800
+fuzz: $(STAMP)  ## long fuzzing run of the option tables (> 10 000 inputs)
+	@mkdir -p results
+	NSMC_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) NSMC_FUZZ_REPORT=$(CURDIR)/results/fuzz.json \
+		$(BIN)/python -m pytest -q -p no:xdist tests/test_fuzz_options.py
+	@cat results/fuzz.json | head -20
 
 bench: $(STAMP)  ## speed benchmarks (ratios against references measured in the same run)
 	$(BIN)/python benchmarks/bench.py --json results/bench.json
