@@ -336,8 +336,8 @@ def toml_value(v: Any) -> str:
         if math.isinf(x):
             return "inf" if x > 0 else "-inf"
         return repr(x)
-    if isinstance(v, str):
-        return json.dumps(v)
+    if isinstance(v, str):  # (JSON's escapes, but no surrogate pairs: TOML has \U)
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(v, np.ndarray):
         return toml_value(v.tolist())
     if isinstance(v, list | tuple):

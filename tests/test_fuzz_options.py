@@ -466,6 +466,8 @@ def config_case(draw, *, bad: bool):
         return sections, None, None
     for k in [k for k in ctl if k != "kind" and _fixed_by(preset, k, ctl[k])]:
         del ctl[k]  # one fault per input
+    if sim.get("velocity_from_position") and sim.get("velocity_estimator") == "sensed":
+        del sim["velocity_estimator"]
     where = draw(st.sampled_from(["controller", "sim", "plant", "unknown"]))
     if where == "controller":
         row = draw(st.sampled_from([r for r in table if r.name != "nominal"]))
