@@ -394,8 +394,8 @@ def test_refused_with_a_named_field(make, field, words, tmp_path):
     assert not list(tmp_path.iterdir())  # nothing written
 
 
-def test_a_kind_without_a_port_is_refused(monkeypatch, tmp_path):
-    monkeypatch.delitem(C_PORTS, "pd")
+def test_a_kind_without_a_port_is_refused(registrations_restored, tmp_path):
+    del C_PORTS["pd"]  # (put back in its place after the test)
     with pytest.raises(ConfigError, match="a kind with a C export") as exc:
         export_c(PD(), tmp_path)
     assert exc.value.field == "controller.kind" and exc.value.value == "pd"
