@@ -27,6 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..compiled import KernelRef
 from ..errors import ConfigError
 
@@ -146,6 +148,23 @@ def register_preset(name: str, cls: type[Any], build: Callable[..., Any],
                             tuple(sizing_keys))
 
 
+def unregister_controller(kind: str) -> None:
+    """Remove controller ``kind`` (every class registered under it) and the presets that
+    build those classes; a no-op for an unknown kind. The undo of
+    :func:`register_controller`, for a host of plugins or a test that registered its
+    own (tests/conftest.py restores the registries after every test)."""
+    classes = [c for c, s in _BY_CLASS.items() if s.kind == kind]
+    for c in classes:
+        del _BY_CLASS[c]
+    for name in [n for n, p in _PRESETS.items() if p.cls in classes]:
+        del _PRESETS[name]
+
+
+def unregister_preset(name: str) -> None:
+    """Remove preset ``name`` (a no-op if unknown): the undo of :func:`register_preset`."""
+    _PRESETS.pop(name, None)
+
+
 def summary(obj: Any) -> str:
     """The first sentence of ``obj``'s docstring (its first paragraph up to a full stop
     that ends a sentence, "et al." not counted), without the stop."""
@@ -222,4 +241,23 @@ def _build_checked(p: Preset, plant: Any, Ts: float, reference: Any, hyper: dict
         if k not in known and k not in keys:
             raise ConfigError(f"controller.{k}", v,
                               f"a known key: {', '.join(['kind', *keys, *known])}")
-    return p.build(plant, Ts, reference=reference, **extra, **hyper)
+    c = p.build(plant, Ts, reference=reference, **extra, **hyper)
+    # what runs is what the caller gave: a preset that fixes a key (the model-free twins
+    # fix their networks off) must not drop a given value silently
+    params = c.get_params()
+    for k, v in hyper.items():
+        if k in params and not _same_value(params[k], v):
+            raise ConfigError(f"controller.{k}", v, f"left out: kind {p.name!r} sets it "
+                                                    f"({k} = {params[k]!r})")
+    return c
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    """``a`` and ``b`` are the same hyperparameter value (an array and its list, 2 and
+    2.0; a string or flag only itself)."""
+    if isinstance(a, str | bool | np.bool_) or isinstance(b, str | bool | np.bool_):
+        return type(a) is type(b) and a == b
+    try:
+        return bool(np.array_equal(np.asarray(a, float), np.asarray(b, float), equal_nan=True))
+    except (TypeError, ValueError):
+        return a is b
