@@ -64,12 +64,14 @@ def registries() -> list[Registry]:
 
     arms = importlib.import_module("nsmc.plants.arms")  # (nsmc.plants.arms is also a function)
 
+    # the registered objects themselves go back (registering again would rebuild them
+    # from the arguments this file knows of, dropping any field added since)
     def add_controller(kind: str, spec: Any) -> None:
-        ctl.register_controller(kind, kernel=spec.kernel, fast_step=spec.fast_step,
-                                fast_step_checks=spec.fast_step_checks, preset=False)(spec.cls)
+        ctl._BY_CLASS[spec.cls] = spec
+        spec.cls.kind = kind
 
     def add_preset(name: str, p: Any) -> None:
-        ctl.register_preset(name, p.cls, p.build, p.description, p.needs_model)
+        ctl._PRESETS[name] = p
 
     def add_scenario(name: str, s: Any) -> None:
         suite_scenarios.register_suite_scenario(name, s.description, s.apply,

@@ -171,8 +171,9 @@ def _with_switching(switching: str) -> Any:
         given = hyper.pop("switching", switching)
         if given != switching:
             raise ConfigError("controller.switching", given,
-                              f"{switching!r}, the switching of smc_{switching} (kind = "
-                              f"\"smc\" takes any of {tuple(SWITCHINGS)})")
+                              f"left out: kind 'smc_{switching}' sets it (switching = "
+                              f"{switching!r}; kind = \"smc\" takes any of "
+                              f"{tuple(SWITCHINGS)})")
         return SMC.build_for(plant, Ts, reference=reference, nominal_scale=nominal_scale,
                              switching=switching, **hyper)
     return build
