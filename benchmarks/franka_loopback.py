@@ -133,7 +133,7 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     from nsmc.deploy.franka import gravity_residual
     from nsmc.deploy.mcap_log import read_mcap
-    from nsmc.experiments.config import load_config
+    from nsmc.scenario.config import load_config
     from nsmc.sim import SimulationResult
 
     doc: dict[str, Any] = {"load_average_at_start": os.getloadavg()}

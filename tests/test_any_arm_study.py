@@ -138,8 +138,8 @@ substeps = 2
 
 def test_any_arm_config_runs_the_configs_plant_reference_and_timing(tmp_path):
     from nsmc.cli import main
-    from nsmc.experiments.any_arm import preset_from_config
     from nsmc.plants.arms import ArmPreset
+    from nsmc.scenario.arm import preset_from_config
     from nsmc.trajectories import QuinticPointToPoint
 
     cfg = tmp_path / "mine.toml"
@@ -195,7 +195,7 @@ def test_held_out_robots_build_from_configs():
     pytest.importorskip("pinocchio")
     from pathlib import Path
 
-    from nsmc.experiments.config import load_config
+    from nsmc.scenario.config import load_config
 
     root = Path(__file__).resolve().parents[1] / "examples"
     ur10 = load_config(root / "ur10.toml").plant

@@ -11,7 +11,7 @@ import pytest
 from nsmc import metrics
 from nsmc.cli import main
 from nsmc.errors import ConfigError
-from nsmc.experiments.config import load_config, scenario_from_dict
+from nsmc.scenario.config import load_config, scenario_from_dict
 from nsmc.sim import SimulationResult, simulate
 
 pytest.importorskip("pinocchio")

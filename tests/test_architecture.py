@@ -146,7 +146,7 @@ FORBIDDEN = [
     ("nsmc.report", ("nsmc.experiments", "nsmc.sim", "nsmc.plots")),
     ("nsmc.trajectories", ("nsmc.controllers", "nsmc.plants", "nsmc.sim")),
     ("nsmc.experiments.pipeline", ("nsmc.experiments.paper", "nsmc.experiments.reproduce")),
-    ("nsmc.experiments.config", ("nsmc.experiments.paper",)),
+    ("nsmc.scenario.config", ("nsmc.experiments.paper",)),
     ("nsmc.experiments.sweep", ("nsmc.experiments.paper",)),
 ]
 
@@ -162,6 +162,6 @@ def test_data_flows_one_way(prefix, forbidden):
 def test_the_analysis_sees_the_imports():
     """The checks above read real imports (guard against an empty graph)."""
     assert "nsmc.controllers.registry" in _deps("nsmc.controllers.nsmc")
-    assert "nsmc.experiments.pipeline" in _deps("nsmc.experiments.paper")
+    assert "nsmc.scenario.document" in _deps("nsmc.experiments.paper")
     assert ("nsmc.controllers.registry", "register_controller") in _imports(
         "nsmc.controllers.pd")

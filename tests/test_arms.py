@@ -391,7 +391,7 @@ def test_compiled_and_python_engines_agree_on_a_vertical_arm():
 
 # --- configs --------------------------------------------------------------------------------
 def _scenario(plant: dict):
-    from nsmc.experiments.config import scenario_from_dict
+    from nsmc.scenario.config import scenario_from_dict
 
     return scenario_from_dict({"plant": plant, "controller": {"kind": "pd"},
                                "reference": {"kind": "sinusoid", "amplitude": [0.3, 0.4],

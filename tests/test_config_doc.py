@@ -3,20 +3,20 @@
 
 from pathlib import Path
 
-from nsmc.experiments.config_doc import render
+from nsmc.scenario.config_doc import render
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "configuration.md"
 
 
 def test_configuration_page_is_current():
     assert DOC.read_text() == render(), (
-        "docs/configuration.md is stale: python -m nsmc.experiments.config_doc > "
+        "docs/configuration.md is stale: python -m nsmc.scenario.config_doc > "
         "docs/configuration.md")
 
 
 def test_the_page_names_every_section_and_kind():
     from nsmc.controllers import presets
-    from nsmc.experiments.config import PLANT_KINDS, SECTIONS
+    from nsmc.scenario.config import PLANT_KINDS, SECTIONS
 
     text = render()
     ours = [*(k for k, b in PLANT_KINDS.items() if b.__module__.startswith("nsmc.")),

@@ -41,7 +41,7 @@ from nsmc.cli import main
 from nsmc.deploy import packets as pk
 from nsmc.deploy.serve import ServeOptions, serve
 from nsmc.deploy.udp_bridge import UdpRobot
-from nsmc.experiments.config import load_config
+from nsmc.scenario.config import load_config
 from nsmc.sim import SimulationResult
 
 TS = 0.002

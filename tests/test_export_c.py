@@ -427,7 +427,7 @@ def test_no_compiler_is_a_clear_error(tmp_path):
 @needs_cc
 def test_cli_export_compiles_to_the_configs_controller(tmp_path, capsys):
     from nsmc.deploy.export_c import CompiledController, compile_shared
-    from nsmc.experiments.config import load_config
+    from nsmc.scenario.config import load_config
 
     out = tmp_path / "c"
     assert nsmc_main(["export-c", str(EXAMPLES / "dd_arm.toml"), "--out", str(out),
@@ -503,7 +503,7 @@ def test_paper_20s_parity(two_link_controller_case, tmp_path, request):
 @pytest.mark.slow
 def test_panda_nsmc_parity(tmp_path):
     pytest.importorskip("pinocchio")
-    from nsmc.experiments.config import load_config
+    from nsmc.scenario.config import load_config
 
     sc = load_config(EXAMPLES / "panda.toml")
     c = sc.controller.clone().reset(0)

@@ -41,7 +41,7 @@ from nsmc.cli import main  # noqa: E402
 from nsmc.deploy import franky_sim as sim  # noqa: E402
 from nsmc.deploy.franka import FR3_TAU_MAX  # noqa: E402
 from nsmc.deploy.mcap_log import read_mcap  # noqa: E402
-from nsmc.experiments.config import load_config  # noqa: E402
+from nsmc.scenario.config import load_config  # noqa: E402
 from nsmc.sim import SimulationResult  # noqa: E402
 
 #: (poses identified, seconds served): the default run, and the full one (slow)

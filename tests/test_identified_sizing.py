@@ -24,7 +24,7 @@ UR10 = Path(__file__).resolve().parents[1] / "examples" / "ur10.toml"
 
 @pytest.fixture(scope="module")
 def ur10():
-    from nsmc.experiments.any_arm import preset_from_config
+    from nsmc.scenario.arm import preset_from_config
 
     p = preset_from_config(UR10)
     plant, ref = p.make_plant(), p.make_reference()
@@ -115,7 +115,7 @@ def test_adaptive_smc_held_at_its_largest_gain(ur10):
 
 
 def test_identification_from_a_path_and_a_config(tmp_path, ur10):
-    from nsmc.experiments.config import load_config
+    from nsmc.scenario.config import load_config
 
     plant, ref, Ts, ident = ur10
     f = tmp_path / "ident.json"

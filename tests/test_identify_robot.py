@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from nsmc.deploy.udp_bridge import UdpRobot
-from nsmc.experiments.config import load_config
 from nsmc.identify import ExperimentSettings, Program, from_model, identify_robot
+from nsmc.scenario.config import load_config
 
 CONFIG = """\
 [plant]

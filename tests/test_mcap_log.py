@@ -26,7 +26,7 @@ from mcap.reader import make_reader  # noqa: E402
 
 from nsmc.cli import main  # noqa: E402
 from nsmc.deploy.mcap_log import read_mcap, write_mcap  # noqa: E402
-from nsmc.experiments.config import load_config  # noqa: E402
+from nsmc.scenario.config import load_config  # noqa: E402
 
 CONFIG = """\
 [plant]

@@ -84,7 +84,7 @@ def test_the_guard_steadies_the_ur10_wrist_the_rule_overdrives():
     gain ~80 at 2 ms: without the guard the fixed-gain twin spins the wrist; with it
     (the recommended rule's, which its twin keeps) it tracks."""
     pytest.importorskip("pinocchio")
-    from nsmc.experiments.config import load_config
+    from nsmc.scenario.config import load_config
     from nsmc.sim import SimOptions, simulate
 
     sc = load_config(Path(__file__).resolve().parents[1] / "examples" / "ur10.toml")

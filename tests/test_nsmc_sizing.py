@@ -303,7 +303,8 @@ def test_a_config_kind_is_the_api_rule_on_every_arm(name):
 def test_a_config_arm_runs_under_its_sim_section_without_its_disturbance():
     """nsmc any-arm --config takes the config's sensors (they change the run) but not its
     disturbance or plant change; a sample time other than the arm's is refused."""
-    from nsmc.experiments.any_arm import config_arm, evaluate_arm
+    from nsmc.experiments.any_arm import evaluate_arm
+    from nsmc.scenario.arm import config_arm
     from nsmc.sim import SimOptions
 
     root = Path(__file__).resolve().parents[1] / "examples"

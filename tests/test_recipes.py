@@ -25,11 +25,11 @@ from nsmc.controllers import Capabilities, Controller, check_controller, presets
 from nsmc.controllers.base import as_matrix, joint_count
 from nsmc.controllers.layout import StateLayout
 from nsmc.controllers.registry import register_controller
-from nsmc.experiments.config import no_extra_keys, register_plant_kind
 from nsmc.figures import register_figure
 from nsmc.metrics import register_metric, window_slice
 from nsmc.plants import PlantBase, TwoLinkArm
 from nsmc.plots import fig_joint_signals
+from nsmc.scenario.config import no_extra_keys, register_plant_kind
 from nsmc.sim import SimOptions, simulate, simulate_batch
 from nsmc.trajectories import paper_reference
 

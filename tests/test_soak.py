@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from nsmc.deploy.serve import ServeOptions, serve
-from nsmc.experiments.config import load_config
+from nsmc.scenario.config import load_config
 from nsmc.sim import SimulationResult
 
 SOAK = 600.0  # s of robot time

@@ -184,7 +184,7 @@ def _alive(pid: int) -> bool:
 
 
 def expand_toml(path):
-    from nsmc.experiments.config import read_toml
+    from nsmc.scenario.config import read_toml
 
     return read_toml(path)
 

@@ -112,7 +112,7 @@ def test_nsmc_export_c_sizes_from_the_users_plant(user_dir):
 
 
 PLUGIN = '''
-from nsmc.experiments.config import no_extra_keys, register_plant_kind
+from nsmc.scenario.config import no_extra_keys, register_plant_kind
 from vertical_arm_for_plugin import VerticalArm
 
 @register_plant_kind("my_vertical_arm")
@@ -132,7 +132,7 @@ def test_plugin_makes_a_plant_kind_known(user_dir, monkeypatch, capsys):
     cfg.write_text('[plant]\nkind = "my_vertical_arm"\n[controller]\nkind = "pd"\n'
                    + REFERENCE + "[run]\nduration = 1.0\n")
     args = ["run", str(cfg), "--out", str(user_dir / "o"), "--no-progress"]
-    if "my_vertical_arm" not in __import__("nsmc.experiments.config").experiments.config \
+    if "my_vertical_arm" not in __import__("nsmc.scenario.config").scenario.config \
             .PLANT_KINDS:  # not yet registered by an earlier test in this process
         assert main(args) == 2
         assert "plant.kind = 'my_vertical_arm' is not allowed" in capsys.readouterr().err

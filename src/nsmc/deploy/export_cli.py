@@ -57,8 +57,8 @@ def register(sub: Any) -> None:
 def _main(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..experiments.config import load_config, read_toml
     from ..io import atomic_write_text
+    from ..scenario.config import load_config, read_toml
     from .c_options import export_options
     from .export_c import EXAMPLE_NAME, render, render_example, write_export
 

@@ -51,8 +51,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..experiments.pipeline import Scenario
 from ..io import write_json
+from ..scenario import Scenario
 from ..sim import SimulationResult
 from ..sim.loop import STATUS_OK, sense, state_status
 from ..sim.simulator import joint_names
@@ -512,7 +512,7 @@ def _interrupt(signum: int, frame: Any) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ..experiments.config import load_config
+    from ..scenario.config import load_config
 
     listen = parse_address("--listen", args.listen)
     options = RobotOptions(brake_after=args.brake_after,

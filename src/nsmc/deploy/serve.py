@@ -50,9 +50,10 @@ import numpy as np
 from ..compiled import kernel
 from ..controllers.base import n_diag, split_diagnostics
 from ..errors import ConfigError
-from ..experiments.pipeline import Experiment, Scenario, document
 from ..io import atomic_write_text, to_jsonable, write_json
 from ..report import metrics_csv, metrics_json, report_markdown
+from ..scenario import Scenario
+from ..scenario.document import Experiment, document
 from ..sim import SimulationResult
 from ..sim.simulator import joint_names
 from .interface import RobotInterface
@@ -510,7 +511,7 @@ def _interrupt(signum: int, frame: Any) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ..experiments.config import load_config
+    from ..scenario.config import load_config
 
     bind = parse_address("--bind", args.bind)
     options = ServeOptions(engine=args.engine, watchdog_periods=args.watchdog,

@@ -51,6 +51,7 @@ from ..errors import ConfigError
 from ..io import atomic_write_text
 from ..plants.arms import ArmPreset, arm, arms, feasibility
 from ..report import num
+from ..scenario.arm import config_arm
 from ..sim import SimOptions, simulate
 
 TARGETS = {"final_vs_twin": 0.2, "worst_vs_final": 3.0, "saturation": 0.01,
@@ -392,36 +393,6 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
             keys = ", ".join(n for n in names if n != "n_joints")
             raise ConfigError("--set", item, f"a key of NSMC: {keys}")
     return out
-
-
-def config_arm(path: str | Path) -> tuple[ArmPreset, SimOptions]:
-    """An arm from a config file, and the options to simulate it under.
-
-    The arm: its plant (a new one each call), its reference (periodic: the cycles are
-    its periods), sim.Ts and sim.substeps. The options: its [sim] section (sensors,
-    delay, saturation) without the disturbance and plant change, which would move the
-    cycles' figures. Its controller, run and other sections are not used."""
-    from dataclasses import replace
-
-    from .config import load_config
-
-    sc = load_config(path)
-    period = getattr(sc.reference, "period", None)
-    if not (isinstance(period, int | float) and math.isfinite(period) and period > 0):
-        raise ConfigError("reference", sc.config.get("reference"),
-                          "a periodic reference (its cycles are what any-arm measures)")
-    preset = ArmPreset(name=Path(path).stem, title=f"config {path}",
-                       source=f"config {path}", Ts=float(sc.options.Ts),
-                       period=float(period), substeps=int(sc.options.substeps),
-                       make_plant=lambda: load_config(path).plant,
-                       make_reference=lambda: sc.reference)  # references are immutable
-    return preset, replace(sc.options, disturbance=None, change_time=None,
-                           change_plant=None)
-
-
-def preset_from_config(path: str | Path) -> ArmPreset:
-    """The arm of :func:`config_arm` alone."""
-    return config_arm(path)[0]
 
 
 def standard_main(args: argparse.Namespace) -> int:

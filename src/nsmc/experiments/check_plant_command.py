@@ -28,8 +28,8 @@ def plant_and_task(spec: str) -> tuple[Any, float, Any]:
     """(plant, Ts, reference) of a ``file.py:Name`` spec (Ts 0.002 s, no reference) or
     of a config file."""
     if spec.endswith(".toml"):
+        from ..scenario.config import plant_from_dict, read_toml
         from ..trajectories import reference_from_dict
-        from .config import plant_from_dict, read_toml
 
         cfg = read_toml(spec)
         plant = plant_from_dict(dict(cfg.get("plant", {})), Path(spec).parent)

@@ -64,9 +64,10 @@ from ..figures import FigureContext, figure_group, register_figure
 from ..io import to_jsonable
 from ..plants import TwoLinkArm
 from ..report import claim_numbers, claims_list, num
+from ..scenario import Scenario, scenario_metrics
+from ..scenario.document import Experiment, document
 from ..sim import SimOptions, SimulationResult
 from ..trajectories import final_cycle, paper_reference
-from .pipeline import Experiment, Scenario, document, scenario_metrics
 
 # Simulated time of the full reproduction, s: 50 reference cycles, chosen so that NN1
 # (trained online by feedback-error learning, mu = 0.04) has time to converge.

@@ -3,7 +3,7 @@
 Writes into the output folder, as ``reproduce`` does: ``metrics.json`` (the same shape,
 one controller), ``metrics.csv``, ``report.md``, figures (errors, torques, U_eq and
 gains per joint) and the run itself (``runs/<name>.npz``). Every config section, kind
-and key: docs/configuration.md (from :mod:`nsmc.experiments.config`).
+and key: docs/configuration.md (from :mod:`nsmc.scenario.config`).
 
 Exit status: 0 if the simulation succeeded; 1 if it stopped early (diverged, non-finite
 state; the reason is printed on stderr and in ``report.md``, and every file is still
@@ -21,11 +21,13 @@ from typing import Any
 from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..figures import figure_group
+from ..scenario import Scenario
+from ..scenario.config import load_config
+from ..scenario.document import Experiment
 from ..sim.simulator import run_samples
 from ..trajectories import final_cycle
 from .cold_start import say_if_compiling
-from .config import load_config
-from .pipeline import Experiment, Scenario, run_experiment
+from .pipeline import run_experiment
 
 
 def final_window(sc: Scenario, t_end: float) -> tuple[float, float]:
@@ -103,7 +105,7 @@ def task_warnings(sc: Scenario, config: str | Path) -> list[str]:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from .config import read_toml
+    from ..scenario.config import read_toml
 
     if "sweep" in read_toml(args.config):
         raise ConfigError("CONFIG", args.config, "a scenario without a [sweep] table (run it "

@@ -64,8 +64,8 @@ from ..io import (
 )
 from ..metrics import cycle_rms_error, evaluate
 from ..plugins import load_from_environment
+from ..scenario import Scenario, covers
 from ..sim import SimOptions, SimulationResult, simulate_batch
-from .pipeline import Scenario, covers
 from .suite_scenarios import (
     ArmContext,
     NotApplicable,
@@ -226,7 +226,7 @@ def expand_arms(items: Sequence[str] | None) -> dict[str, str | None]:
 
 
 def _config_arms(configs: list[str], out: dict[str, str | None]) -> dict[str, str | None]:
-    """``out`` with the arm of each config file (:func:`.any_arm.config_arm`: its plant,
+    """``out`` with the arm of each config file (:func:`nsmc.scenario.arm.config_arm`: its plant,
     e.g. a user's ``[plant] python = ...``, its periodic reference, Ts), named by the
     file's stem, its source ``config:<absolute path>``."""
     for item in configs:
@@ -251,7 +251,7 @@ def arm_preset(name: str, source: str | None = None) -> Any:
 
         return arm(name)
     if source.startswith("config:"):
-        from .any_arm import preset_from_config
+        from ..scenario.arm import preset_from_config
 
         return preset_from_config(source.partition(":")[2])
     for a in _population(source):

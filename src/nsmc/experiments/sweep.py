@@ -1,6 +1,6 @@
 """Parameter sweeps that resume and scale out (Dask).
 
-A sweep is a scenario config (:mod:`nsmc.experiments.config`) plus a ``[sweep]``
+A sweep is a scenario config (:mod:`nsmc.scenario.config`) plus a ``[sweep]``
 section mapping dotted config keys to lists of values; the grid is their Cartesian
 product::
 
@@ -62,7 +62,7 @@ def expand(spec: dict[str, Any]) -> list[dict[str, Any]]:
     grid = spec.pop("sweep", None)
     if not isinstance(grid, dict) or not grid:
         raise ConfigError("sweep", grid, "a [sweep] table of 'section.key' = [values, ...]")
-    from .config import SECTIONS
+    from ..scenario.config import SECTIONS
 
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
@@ -94,8 +94,8 @@ def point_id(config: dict[str, Any]) -> str:
 def run_point(config: dict[str, Any], base: str, out_file: str) -> dict[str, Any]:
     """Simulate one point and write its metrics to ``out_file`` (atomically)."""
     from ..plugins import load_from_environment
-    from .config import scenario_from_dict
-    from .pipeline import scenario_metrics
+    from ..scenario import scenario_metrics
+    from ..scenario.config import scenario_from_dict
 
     load_from_environment()  # in a worker process: the parent's --plugin modules
     sc = scenario_from_dict(copy.deepcopy(config), base=Path(base))
@@ -248,8 +248,8 @@ def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = "
               progress: bool = True) -> dict[str, Any]:
     """Run (or resume) a sweep; returns the collected results."""
 
+    from ..scenario.config import scenario_from_dict
     from ..sim.simulator import run_samples
-    from .config import scenario_from_dict
 
     out = output_folder(out_dir)
     check_scheduler(scheduler)
@@ -345,7 +345,7 @@ def register(sub: Any) -> None:
 
 
 def _main(args: Any) -> int:
-    from .config import read_toml
+    from ..scenario.config import read_toml
 
     path = Path(args.config)
     spec = read_toml(path)

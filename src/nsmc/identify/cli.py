@@ -37,7 +37,7 @@ TORQUE_SIZED_SLOPE = 0.4
 
 
 def _scenario(path: str) -> Any:
-    from ..experiments.config import load_config
+    from ..scenario.config import load_config
 
     return load_config(path)
 

@@ -1,6 +1,6 @@
 """``docs/configuration.md``, generated from the registries and the schema itself.
 
-    python -m nsmc.experiments.config_doc > docs/configuration.md
+    python -m nsmc.scenario.config_doc > docs/configuration.md
 
 Every table is read from what the config reader accepts: the plant kinds registry, the
 controller presets (with each class's constructor, its defaults and its docstring's
@@ -41,7 +41,7 @@ def render() -> str:
          "the run; `nsmc run CONFIG.toml` runs it and `nsmc sweep` runs a grid of them. "
          "Every unknown section or key, wrong type or value is refused with one line "
          "naming the field (`controller.mu`), the value and what is allowed.",
-         "", "This page is generated from the code (`python -m nsmc.experiments.config_doc`); "
+         "", "This page is generated from the code (`python -m nsmc.scenario.config_doc`); "
          "a test keeps it current.", "",
          f"Sections: {', '.join(f'`[{s}]`' for s in SECTIONS)}.", "",
          "## [plant] kind", "", "| kind | what |", "|---|---|"]
@@ -49,7 +49,7 @@ def render() -> str:
         if not _ours(build):
             continue
         L.append(f"| `{name}` | {summary(build) or 'a ready robot model'} |")
-    L += ["", "Register another with `nsmc.experiments.config.register_plant_kind`.", "",
+    L += ["", "Register another with `nsmc.scenario.config.register_plant_kind`.", "",
           "## [controller] kind", "",
           "Every registered preset; the other keys are the class's hyperparameters "
           "(`n_joints` comes from the plant, `nominal` is built from it; model-based "

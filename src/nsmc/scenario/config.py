@@ -58,7 +58,7 @@ from ..plants import TwoLinkArm, TwoLinkArmParams, VariantPlant
 from ..plugins import load_module, load_object
 from ..sim import SimOptions
 from ..trajectories import reference_from_dict
-from .pipeline import Scenario
+from . import Scenario
 
 SECTIONS = ("plant", "controller", "reference", "sim", "disturbance", "change", "run", "sweep")
 PlantBuilder = Callable[[dict[str, Any], Path], Any]
