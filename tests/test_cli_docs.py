@@ -17,7 +17,7 @@ import pytest
 
 from nsmc.cli import build_parser, main
 from nsmc.experiments import cold_start
-from nsmc.experiments.sweep import SCHEDULERS
+from nsmc.experiments.parallel import SCHEDULERS
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 FLAG = re.compile(r"(?<![\w-])(--[a-z][a-z0-9-]*)")

@@ -377,7 +377,7 @@ def test_temp_files_a_killed_suite_left_are_removed_on_resume(tmp_path):
 
 def test_a_second_suite_into_a_running_ones_folder_is_refused(tmp_path):
     from nsmc.errors import ConfigError
-    from nsmc.experiments.sweep import folder_lock
+    from nsmc.experiments.parallel import folder_lock
 
     out = tmp_path / "o"
     out.mkdir()
@@ -390,9 +390,9 @@ def test_a_second_suite_into_a_running_ones_folder_is_refused(tmp_path):
 
 def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys,
                                                                  monkeypatch):
-    from nsmc.experiments import sweep
+    from nsmc.experiments import parallel
 
-    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT", 1.0)
+    monkeypatch.setattr(parallel, "SCHEDULER_TIMEOUT", 1.0)
     out = tmp_path / "o"
     code = main(["suite", "--arms", "slotine_li", "--scenarios", "nominal", "--controllers",
                  "pd", "--scheduler", "tcp://127.0.0.1:9", "--no-progress", "--out", str(out)])

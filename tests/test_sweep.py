@@ -191,9 +191,9 @@ def expand_toml(path):
 
 def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys,
                                                                  monkeypatch):
-    from nsmc.experiments import sweep
+    from nsmc.experiments import parallel
 
-    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT", 1.0)
+    monkeypatch.setattr(parallel, "SCHEDULER_TIMEOUT", 1.0)
     cfg = tmp_path / "s.toml"
     cfg.write_text('[run]\nduration = 8.0\n[sweep]\n"controller.mu" = [0.1, 0.2]\n')
     code = main(["sweep", str(cfg), "--out", str(tmp_path / "o"), "--scheduler",

@@ -34,14 +34,9 @@ from ..controllers.nsmc import recommended_sizing
 from ..errors import ConfigError
 from ..io import atomic_write_text, finished_json, output_folder, write_json
 from ..plants.arms import arm, arms
+from ..studies.rule import recommended_rule
 from .any_arm import SKIP, TARGETS, add_arm_arguments, evaluate_arm, variant
-from .sweep import (
-    add_scheduler_arguments,
-    check_scheduler,
-    compute_tasks,
-    recommended_rule,
-    study_points,
-)
+from .parallel import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
 
 #: the rule's choices crossed (the rule itself: 0.75, 0.2, plain, printed, True, 1.0)
 GRID: dict[str, tuple[Any, ...]] = {

@@ -29,14 +29,9 @@ from ..cli_format import HelpFormatter
 from ..controllers import NSMC, Controller
 from ..errors import ConfigError
 from ..io import atomic_write_text, finished_json, output_folder, write_json
+from ..studies.rule import recommended_rule
 from .paper import PaperScenario, controller_metrics, evaluate_claims
-from .sweep import (
-    add_scheduler_arguments,
-    check_scheduler,
-    compute_tasks,
-    recommended_rule,
-    study_points,
-)
+from .parallel import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
 
 #: the readings and stabilisers crossed, each a hyperparameter of NSMC and its values
 GRID: dict[str, tuple[Any, ...]] = {

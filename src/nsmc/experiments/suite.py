@@ -66,6 +66,13 @@ from ..metrics import cycle_rms_error, evaluate
 from ..plugins import load_from_environment
 from ..scenario import Scenario, covers
 from ..sim import SimOptions, SimulationResult, simulate_batch
+from .parallel import (
+    add_scheduler_arguments,
+    check_scheduler,
+    compute_tasks,
+    folder_lock,
+    scheduler_client,
+)
 from .suite_scenarios import (
     ArmContext,
     NotApplicable,
@@ -76,13 +83,6 @@ from .suite_scenarios import (
     substeps_for,
     suite_scenario,
     suite_scenarios,
-)
-from .sweep import (
-    add_scheduler_arguments,
-    check_scheduler,
-    compute_tasks,
-    folder_lock,
-    scheduler_client,
 )
 
 #: the metrics of a suite row, in CSV order: the issue's columns first (worst_cycle_rms

@@ -15,24 +15,22 @@ point whose file exists is not run again, so an interrupted sweep resumes where 
 stopped and a finished one re-reads its results. At the end ``sweep.json`` and
 ``sweep.csv`` (one row per point and joint) collect every point.
 
-Points run as Dask tasks: ``scheduler="processes"`` (default, all local cores),
-``"threads"``, ``"synchronous"`` (in-process, for debugging) or the address of a
-Dask distributed scheduler (``tcp://host:8786``) to spread a sweep over machines.
+Points run as Dask tasks (:mod:`nsmc.experiments.parallel`): ``scheduler="processes"``
+(default, all local cores), ``"threads"``, ``"synchronous"`` (in-process, for
+debugging) or the address of a Dask distributed scheduler (``tcp://host:8786``) to
+spread a sweep over machines.
 """
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import csv
 import hashlib
 import io
 import itertools
 import json
-import os
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -40,8 +38,13 @@ from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..io import atomic_write_text, output_folder, remove_stale_temporaries, to_jsonable, write_json
 from ..metrics import metric_names
-
-SCHEDULERS = ("processes", "threads", "synchronous")
+from .parallel import (
+    add_scheduler_arguments,
+    check_scheduler,
+    compute_tasks,
+    folder_lock,
+    scheduler_client,
+)
 
 
 def _set(cfg: dict[str, Any], dotted: str, value: Any) -> None:
@@ -106,141 +109,6 @@ def run_point(config: dict[str, Any], base: str, out_file: str) -> dict[str, Any
     doc = to_jsonable({"config": config, **row})
     write_json(out_file, doc, indent=1)
     return doc
-
-
-def check_scheduler(scheduler: Any) -> None:
-    if not (isinstance(scheduler, str) and (
-            scheduler in SCHEDULERS
-            or scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")))):
-        raise ConfigError("--scheduler", scheduler,
-                          f"one of {SCHEDULERS} or a Dask scheduler address (tcp://host:port)")
-
-
-#: seconds to wait for a distributed scheduler before refusing its address
-SCHEDULER_TIMEOUT = 10.0
-
-
-def scheduler_client(scheduler: str, workers: int | None) -> Any:
-    check_scheduler(scheduler)
-    if scheduler in SCHEDULERS:
-        return None
-    from distributed import Client
-
-    try:
-        return Client(scheduler, timeout=SCHEDULER_TIMEOUT)
-    except (OSError, TimeoutError) as exc:
-        raise ConfigError("--scheduler", scheduler,
-                          f"a reachable Dask scheduler (none answered within "
-                          f"{SCHEDULER_TIMEOUT:g} s: {type(exc).__name__})") from None
-
-
-def die_with_parent() -> None:
-    """Worker initialiser: the worker gets SIGKILL when the sweep's process dies (Linux
-    prctl PR_SET_PDEATHSIG), so a killed sweep leaves no worker running points."""
-    import ctypes
-    import signal
-
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))
-    except (OSError, AttributeError):  # not Linux: workers end when their pool does
-        pass
-
-
-def compute_tasks(tasks: list[Any], scheduler: str, client: Any, workers: int | None,
-                  progress: bool, what: str = "task") -> list[Any]:
-    """Run ``dask.delayed`` tasks and return their results, in order: on ``client`` (a
-    distributed scheduler, from :func:`scheduler_client`) with a bar of finished tasks,
-    else on the local ``scheduler`` (processes die with this one) with dask's bar; bars
-    on stderr."""
-    import dask
-
-    if not tasks:
-        return []
-    if client is not None:
-        futures = client.compute(tasks)
-        if progress:
-            from distributed import as_completed
-            from tqdm import tqdm
-
-            for f in tqdm(as_completed(futures), total=len(futures), desc=what,
-                          unit=what, file=sys.stderr):
-                f.result()
-        return list(client.gather(futures))
-    kw: dict[str, Any] = {"scheduler": scheduler}
-    if scheduler == "processes":
-        kw["initializer"] = die_with_parent  # workers die with this process
-        if workers:
-            kw["num_workers"] = workers
-    bar: Any = contextlib.nullcontext()
-    if progress:
-        from dask.diagnostics import ProgressBar
-
-        bar = ProgressBar(minimum=1.0, dt=1.0, out=sys.stderr)
-    with bar:
-        return list(dask.compute(*tasks, **kw))
-
-
-def add_scheduler_arguments(p: Any) -> None:
-    """The ``--scheduler`` and ``--workers`` options of the commands that run on Dask."""
-    p.add_argument("--scheduler", metavar="NAME", default="processes",
-                   help="processes | threads | synchronous | tcp://host:port "
-                        "(default %(default)s)")
-    p.add_argument("--workers", metavar="N", type=int, default=None,
-                   help="local worker processes (default: all cores)")
-
-
-@contextlib.contextmanager
-def folder_lock(out: Path, what: str = "sweep") -> Iterator[None]:
-    """Hold an exclusive lock on ``out/.<what>.lock`` (ConfigError if another ``what``
-    into the same folder holds it); released when the process ends, even by SIGKILL."""
-    import fcntl
-
-    fd = os.open(out / f".{what}.lock", os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ConfigError("--out", str(out), f"a folder no other {what} is writing to "
-                                                 "(one is running now)") from None
-        yield
-    finally:
-        os.close(fd)
-
-
-def recommended_rule() -> dict[str, Any]:
-    """What the recommended NSMC's sizing rule is built from: a study of variants of it
-    keys its point files by this too, so that a study resumed after the rule or the
-    kernel changed runs again instead of reusing figures of the old one. The kernel is
-    named by a digest of its module's source (any edit there counts)."""
-    from .. import __version__
-    from ..controllers import nsmc as rule
-
-    return to_jsonable({"readings": rule.RECOMMENDED_READINGS,
-                        "K_fraction": rule.K_FRACTION,
-                        "nn1_scale_fraction": rule.NN1_SCALE_FRACTION,
-                        "input_max_floor": rule.INPUT_MAX_FLOOR,
-                        "kernel_source": hashlib.sha256(
-                            Path(rule.__file__).read_bytes()).hexdigest()[:16],
-                        "nsmc_version": __version__})
-
-
-@contextlib.contextmanager
-def study_points(out: Path, what: str, scheduler: str, workers: int | None
-                 ) -> Iterator[Any]:
-    """The ``points`` folder of a resumable study in ``out``, locked for ``what`` and
-    cleared of what a killed study was writing; yields the distributed client (None for
-    a local scheduler), closed at the end."""
-    from ..io import remove_stale_temporaries
-
-    client = scheduler_client(scheduler, workers)
-    try:
-        (out / "points").mkdir(parents=True, exist_ok=True)
-        with folder_lock(out, what):
-            remove_stale_temporaries(out / "points")
-            yield client
-    finally:
-        if client is not None:
-            client.close()
 
 
 def run_sweep(spec: dict[str, Any], out_dir: str | Path, *, base: str | Path = ".",
