@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from nsmc.envs import TrackingEnv
-from nsmc.experiments.suite import suite_run
 from nsmc.sim import simulate
+from nsmc.studies.suite.run import suite_run
 
 
 def _best(fn, repeats: int) -> float:

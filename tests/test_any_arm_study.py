@@ -10,9 +10,9 @@ import pytest
 
 from nsmc.controllers import NSMC
 from nsmc.errors import ConfigError
-from nsmc.experiments import any_arm_study as study
-from nsmc.experiments.any_arm import arm_characteristics, evaluate_arm
 from nsmc.plants.arms import arm
+from nsmc.studies.any_arm import study
+from nsmc.studies.any_arm.evaluate import arm_characteristics, evaluate_arm
 
 GRID = {"nn1_scale": (0.5, 1.0), "state_input_scale": (1.0, 1.5)}
 
@@ -178,7 +178,7 @@ def test_any_arm_config_needs_a_periodic_reference(tmp_path, capsys):
 
 
 def test_doc_marker_selects_the_block(tmp_path):
-    from nsmc.experiments.any_arm import write_doc
+    from nsmc.studies.any_arm.evaluate import write_doc
 
     doc = tmp_path / "d.md"
     doc.write_text("<!-- any-arm:begin -->\nA\n<!-- any-arm:end -->\n"

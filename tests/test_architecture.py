@@ -145,9 +145,9 @@ FORBIDDEN = [
     ("nsmc.plots", ("nsmc.experiments", "nsmc.sim.simulator", "nsmc.report")),
     ("nsmc.report", ("nsmc.experiments", "nsmc.sim", "nsmc.plots")),
     ("nsmc.trajectories", ("nsmc.controllers", "nsmc.plants", "nsmc.sim")),
-    ("nsmc.experiments.pipeline", ("nsmc.experiments.paper", "nsmc.experiments.reproduce")),
-    ("nsmc.scenario.config", ("nsmc.experiments.paper",)),
-    ("nsmc.experiments.sweep", ("nsmc.experiments.paper",)),
+    ("nsmc.experiments.pipeline", ("nsmc.studies.paper.preset", "nsmc.studies.paper.reproduce")),
+    ("nsmc.scenario.config", ("nsmc.studies.paper.preset",)),
+    ("nsmc.experiments.sweep", ("nsmc.studies.paper.preset",)),
 ]
 
 
@@ -162,6 +162,6 @@ def test_data_flows_one_way(prefix, forbidden):
 def test_the_analysis_sees_the_imports():
     """The checks above read real imports (guard against an empty graph)."""
     assert "nsmc.controllers.registry" in _deps("nsmc.controllers.nsmc")
-    assert "nsmc.scenario.document" in _deps("nsmc.experiments.paper")
+    assert "nsmc.scenario.document" in _deps("nsmc.studies.paper.preset")
     assert ("nsmc.controllers.registry", "register_controller") in _imports(
         "nsmc.controllers.pd")

@@ -14,12 +14,12 @@ import pytest
 from nsmc import metrics
 from nsmc.cli import main
 from nsmc.controllers import NSMC
-from nsmc.experiments.open_points import run_study
-from nsmc.experiments.paper import PaperScenario
 from nsmc.experiments.run_config import final_window
 from nsmc.plants import TwoLinkArm
 from nsmc.scenario.config import scenario_from_dict
 from nsmc.sim import SimOptions, SimulationResult, simulate
+from nsmc.studies.paper.open_points import run_study
+from nsmc.studies.paper.preset import PaperScenario
 from nsmc.trajectories import final_cycle, paper_reference
 
 SHORT = "[run]\nduration = 8.0\n"

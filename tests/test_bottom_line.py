@@ -4,7 +4,7 @@ measured number behind each, claims not evaluated, and where the report is."""
 
 from __future__ import annotations
 
-from nsmc.experiments.paper import bottom_line
+from nsmc.studies.paper.preset import bottom_line
 
 
 def _claim(cid, who, holds, **measured):

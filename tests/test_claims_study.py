@@ -8,8 +8,8 @@ import json
 import pytest
 
 from nsmc.errors import ConfigError
-from nsmc.experiments import claims_study as cs
-from nsmc.experiments.paper import PaperScenario, controller_metrics, evaluate_claims
+from nsmc.studies.paper import claims_study as cs
+from nsmc.studies.paper.preset import PaperScenario, controller_metrics, evaluate_claims
 
 GRID = {"nn2_increments": ("rate", "per_sample"), "stabiliser": ("none",)}
 

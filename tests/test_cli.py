@@ -15,14 +15,14 @@ import pytest
 
 from nsmc import metrics as mt
 from nsmc.cli import main
-from nsmc.experiments.paper import (
+from nsmc.sim import SimulationResult
+from nsmc.studies.paper.preset import (
     DEFAULT_CONTROLLERS,
     NSMC_VARIANTS,
     QUICK_DURATION,
     ROBUSTNESS_CONTROLLERS,
     PaperScenario,
 )
-from nsmc.sim import SimulationResult
 
 FIGURES = ("fig07_reference.png", "fig08_errors.png", "fig09_phase_base.png",
            "fig10_phase_elbow.png", "fig11_G_lambda.png", "fig12_G_velocity.png",

@@ -8,10 +8,10 @@ import pytest
 from nsmc.controllers import build_controller, check_controller
 from nsmc.controllers.fel import FEL
 from nsmc.errors import ConfigError
-from nsmc.experiments.paper import PaperScenario
 from nsmc.metrics import ueq_correlation
 from nsmc.plants import TwoLinkArm
 from nsmc.sim import simulate
+from nsmc.studies.paper.preset import PaperScenario
 from nsmc.trajectories import paper_reference
 
 ARM = TwoLinkArm.paper()

@@ -25,8 +25,8 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 import nsmc.envs  # noqa: E402,F401  (registers nsmc/Tracking-v0)
 from nsmc.envs import ENV_ID, TrackingEnv  # noqa: E402
 from nsmc.errors import ConfigError  # noqa: E402
-from nsmc.experiments.suite import suite_run  # noqa: E402
 from nsmc.sim import simulate  # noqa: E402
+from nsmc.studies.suite.run import suite_run  # noqa: E402
 
 RECORDS = ("q", "dq", "u", "q_meas", "dq_meas")
 

@@ -252,7 +252,7 @@ def test_any_arm_refuses_bad_options(tmp_path, capsys, argv, field):
 def test_any_arm_settings_reach_the_controller_not_the_twin():
     """--set changes the NSMC (and would change a twin's gains too); --nn1-scale sets
     NN1's scale only: the twin's run is the rule's twin either way."""
-    from nsmc.experiments.any_arm import evaluate_arm, parse_settings
+    from nsmc.studies.any_arm.evaluate import evaluate_arm, parse_settings
 
     p = arm("pelican")
     over = parse_settings(['nn1_step="normalised"'])
@@ -268,7 +268,7 @@ def test_a_perturbation_by_one_is_the_variant_and_others_reach_the_controller(tm
     changes KEY in the controller (mu: the twin, whose networks are off, is unchanged),
     and the table gets one column per factor."""
     from nsmc.cli import main
-    from nsmc.experiments.any_arm import TARGETS
+    from nsmc.studies.any_arm.evaluate import TARGETS
 
     rc = main(["any-arm", "--arms", "pelican", "--cycles", "4", "--seeds", "0",
                "--perturb", "mu=1,0.5", "--out", str(tmp_path), "--quiet"])
@@ -303,9 +303,9 @@ def test_a_config_kind_is_the_api_rule_on_every_arm(name):
 def test_a_config_arm_runs_under_its_sim_section_without_its_disturbance():
     """nsmc any-arm --config takes the config's sensors (they change the run) but not its
     disturbance or plant change; a sample time other than the arm's is refused."""
-    from nsmc.experiments.any_arm import evaluate_arm
     from nsmc.scenario.arm import config_arm
     from nsmc.sim import SimOptions
+    from nsmc.studies.any_arm.evaluate import evaluate_arm
 
     root = Path(__file__).resolve().parents[1] / "examples"
     _, dd = config_arm(root / "dd_arm.toml")

@@ -67,7 +67,7 @@ def test_bad_arguments():
 def test_a_population_run_resumes_and_keeps_a_variant_apart(tmp_path, monkeypatch):
     """One arm, 4 cycles: its row is written, read back on a second call without being
     run again, and a --set variant gets files of its own."""
-    from nsmc.experiments import any_arm_population as pop
+    from nsmc.studies.any_arm import population as pop
 
     rule = pop.run_population(1, 1, tmp_path, identify="model", cycles=4, seeds=0,
                               quiet=True)

@@ -21,8 +21,14 @@ from hypothesis import strategies as st
 from nsmc import metrics as mt
 from nsmc.controllers import NSMC, PD, SMC, ComputedTorque
 from nsmc.errors import ConfigError
-from nsmc.experiments import paper
-from nsmc.experiments.paper import (
+from nsmc.io import atomic_write_text, to_jsonable
+from nsmc.metrics import metric_names
+from nsmc.plants import TwoLinkArm
+from nsmc.plots import chattering_names, envelope
+from nsmc.report import metrics_csv, metrics_json, report_markdown
+from nsmc.sim import SimulationResult
+from nsmc.studies.paper import preset as paper
+from nsmc.studies.paper.preset import (
     CONTROLLERS,
     DEFAULT_DURATION,
     QUICK_DURATION,
@@ -33,13 +39,7 @@ from nsmc.experiments.paper import (
     metrics_document,
     model_hyperparameters,
 )
-from nsmc.experiments.reproduce import reproduce
-from nsmc.io import atomic_write_text, to_jsonable
-from nsmc.metrics import metric_names
-from nsmc.plants import TwoLinkArm
-from nsmc.plots import chattering_names, envelope
-from nsmc.report import metrics_csv, metrics_json, report_markdown
-from nsmc.sim import SimulationResult
+from nsmc.studies.paper.reproduce import reproduce
 from nsmc.trajectories import paper_reference
 
 QUICK = PaperScenario(duration=QUICK_DURATION)

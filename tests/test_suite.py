@@ -21,7 +21,15 @@ import numpy as np
 import pytest
 
 from nsmc.cli import main
-from nsmc.experiments.suite import (
+from nsmc.metrics import MetricContext, evaluate
+from nsmc.sim import SimulationResult
+from nsmc.studies.suite.conditions import (
+    MultiSineDisturbance,
+    StepDisturbance,
+    initial_error,
+    suite_scenario,
+)
+from nsmc.studies.suite.run import (
     COLUMNS,
     Mode,
     arm_context,
@@ -29,14 +37,6 @@ from nsmc.experiments.suite import (
     run_done,
     run_suite,
 )
-from nsmc.experiments.suite_scenarios import (
-    MultiSineDisturbance,
-    StepDisturbance,
-    initial_error,
-    suite_scenario,
-)
-from nsmc.metrics import MetricContext, evaluate
-from nsmc.sim import SimulationResult
 
 pytest.importorskip("dask")
 pytest.importorskip("pinocchio")
@@ -316,7 +316,7 @@ def test_columns_are_registered_metrics():
 
 
 def test_the_docs_block_takes_the_leaderboard_verbatim(small):
-    from nsmc.experiments.suite_report import BEGIN, END, insert_leaderboard
+    from nsmc.studies.suite.report import BEGIN, END, insert_leaderboard
 
     out, _ = small
     board = (out / "leaderboard.md").read_text()

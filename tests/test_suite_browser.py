@@ -84,7 +84,7 @@ def _synthetic(tmp: Path):
 
 
 def test_the_leaderboard_page_loads_sorts_and_renders(tmp_path):
-    from nsmc.experiments.suite_html import leaderboard_html
+    from nsmc.studies.suite.html_page import leaderboard_html
 
     plan, runs, drawn = _synthetic(tmp_path)
     page = tmp_path / "leaderboard.html"

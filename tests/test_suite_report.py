@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 from nsmc.errors import ConfigError
-from nsmc.experiments import suite as suite_mod
-from nsmc.experiments.suite_html import markdown_to_html, sort_value
-from nsmc.experiments.suite_report import (
+from nsmc.studies.suite import run as suite_mod
+from nsmc.studies.suite.conditions import CurrentNoise
+from nsmc.studies.suite.html_page import markdown_to_html, sort_value
+from nsmc.studies.suite.report import (
     TRACKING_FACTOR,
     bootstrap_median_interval,
     common_cells,
@@ -24,7 +25,6 @@ from nsmc.experiments.suite_report import (
     rank_summary,
     shared_ranks,
 )
-from nsmc.experiments.suite_scenarios import CurrentNoise
 
 
 def _stats(median, lo=None, hi=None, chattering=1.0):

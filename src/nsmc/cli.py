@@ -19,15 +19,15 @@ from .plugins import load_entry_points, load_plugins
 
 # modules providing register(subparsers)
 COMMANDS = [
-    "nsmc.experiments.reproduce",
+    "nsmc.studies.paper.reproduce",
     "nsmc.experiments.run_config",
-    "nsmc.experiments.open_points",
+    "nsmc.studies.paper.open_points",
     "nsmc.experiments.sweep",
     "nsmc.experiments.table",
     "nsmc.experiments.any_arm_command",
-    "nsmc.experiments.any_arm_study",
-    "nsmc.experiments.claims_study",
-    "nsmc.experiments.suite",
+    "nsmc.studies.any_arm.study",
+    "nsmc.studies.paper.claims_study",
+    "nsmc.studies.suite.run",
     "nsmc.experiments.check_plant_command",
     "nsmc.identify.cli",
     "nsmc.deploy.export_cli",

@@ -1,6 +1,6 @@
 """``nsmc/Tracking-v0``: joint-space tracking on any arm of nsmc, as a Gymnasium env.
 
-An episode is one run of ``nsmc suite``'s grid (:func:`nsmc.experiments.suite.suite_run`):
+An episode is one run of ``nsmc suite``'s grid (:func:`nsmc.studies.suite.run.suite_run`):
 the arm (a registered arm such as ``"paper"`` or ``"panda"``, or a config file, e.g.
 one naming a user's own plant with ``[plant] python = ...``) with its reference,
 sample time and torque limits, under a suite scenario (``"nominal"``, ``"payload"``,
@@ -49,9 +49,9 @@ from gymnasium import spaces
 
 from ..controllers.registry import preset
 from ..errors import ConfigError
-from ..experiments.suite import suite_run
 from ..sim.loop import STATUS_OK
 from ..sim.stepper import SampleStepper
+from ..studies.suite.run import suite_run
 
 ACTIONS = ("torque", "residual", "gains")
 
@@ -64,7 +64,7 @@ class TrackingEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     arm : str
         A registered arm (:func:`nsmc.plants.arms`) or a config file (``.toml``).
     scenario : str
-        A suite scenario (:func:`nsmc.experiments.suite_scenarios.suite_scenarios`).
+        A suite scenario (:func:`nsmc.studies.suite.conditions.suite_scenarios`).
     action : {"torque", "residual", "gains"}
         What the agent sets.
     controller : str

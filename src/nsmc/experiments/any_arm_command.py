@@ -1,5 +1,5 @@
-"""The ``nsmc any-arm`` command: standard and config arms (nsmc.experiments.any_arm) or a
-generated population (nsmc.experiments.any_arm_population)."""
+"""The ``nsmc any-arm`` command: standard and config arms (nsmc.studies.any_arm.evaluate) or a
+generated population (nsmc.studies.any_arm.population)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from typing import Any
 
 from ..cli_format import HelpFormatter
 from ..errors import ConfigError
-from . import any_arm
-from .any_arm import IDENTIFY, SKIP, add_arm_arguments, standard_main
-from .any_arm_population import population_main
+from ..studies.any_arm import evaluate as any_arm
+from ..studies.any_arm.evaluate import IDENTIFY, SKIP, add_arm_arguments, standard_main
+from ..studies.any_arm.population import population_main
 
 
 def _main(args: argparse.Namespace) -> int:

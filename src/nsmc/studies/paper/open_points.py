@@ -16,16 +16,16 @@ from typing import Any
 
 import numpy as np
 
-from ..cli_format import HelpFormatter
-from ..controllers import NSMC, SMC
-from ..controllers.nsmc import recommended_sizing
-from ..errors import ConfigError
-from ..io import atomic_write_text, output_folder
-from ..plants import TwoLinkArm
-from ..scenario import Scenario, scenario_metrics
-from ..sim import SimOptions
-from ..trajectories import final_cycle, paper_reference
-from .cold_start import say_if_compiling
+from ...cli_format import HelpFormatter
+from ...controllers import NSMC, SMC
+from ...controllers.nsmc import recommended_sizing
+from ...errors import ConfigError
+from ...experiments.cold_start import say_if_compiling
+from ...io import atomic_write_text, output_folder
+from ...plants import TwoLinkArm
+from ...scenario import Scenario, scenario_metrics
+from ...sim import SimOptions
+from ...trajectories import final_cycle, paper_reference
 
 RATE = {"nn2_increments": "rate"}
 NN1 = {"nn1_bias": True, "input_max": (1.5, 3.0), "U_max": (100.0, 40.0)}

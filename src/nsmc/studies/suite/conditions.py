@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..plants.base import DynamicsModel, VariantPlant
+from ...errors import ConfigError
+from ...plants.base import DynamicsModel, VariantPlant
 
 #: position error at t = 0 drawn per seed, uniform in +-this per joint, rad
 INITIAL_ERROR_MAX = 0.1

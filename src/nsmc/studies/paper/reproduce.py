@@ -14,13 +14,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..cli_format import HelpFormatter
-from ..errors import ConfigError
-from ..io import output_folder
-from ..sim.precompile import precompile
-from ..sim.simulator import run_samples
-from .cold_start import say_if_compiling
-from .paper import (
+from ...cli_format import HelpFormatter
+from ...errors import ConfigError
+from ...experiments.cold_start import say_if_compiling
+from ...experiments.pipeline import run_experiment
+from ...io import output_folder
+from ...sim.precompile import precompile
+from ...sim.simulator import run_samples
+from .preset import (
     CONTROLLERS,
     DEFAULT_CONTROLLERS,
     DEFAULT_DURATION,
@@ -30,7 +31,6 @@ from .paper import (
     bottom_line,
     controller_names,
 )
-from .pipeline import run_experiment
 
 DEFAULT_OUT = Path("results") / "paper"
 
@@ -47,7 +47,7 @@ def reproduce(out_dir: str | Path, scenario: PaperScenario,
     scenario : PaperScenario
         The experiment.
     controllers : sequence of str
-        Names from :data:`nsmc.experiments.paper.DEFAULT_CONTROLLERS` (the paper's
+        Names from :data:`nsmc.studies.paper.preset.DEFAULT_CONTROLLERS` (the paper's
         comparison set and the literature baselines) or any registered preset;
         those in ``ROBUSTNESS_CONTROLLERS`` are also run with the mid-run payload.
     progress : bool

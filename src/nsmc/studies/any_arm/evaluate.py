@@ -45,14 +45,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics as mt
-from ..controllers import NSMC
-from ..errors import ConfigError
-from ..io import atomic_write_text
-from ..plants.arms import ArmPreset, arm, arms, feasibility
-from ..report import num
-from ..scenario.arm import config_arm
-from ..sim import SimOptions, simulate
+from ... import metrics as mt
+from ...controllers import NSMC
+from ...errors import ConfigError
+from ...io import atomic_write_text
+from ...plants.arms import ArmPreset, arm, arms, feasibility
+from ...report import num
+from ...scenario.arm import config_arm
+from ...sim import SimOptions, simulate
 
 TARGETS = {"final_vs_twin": 0.2, "worst_vs_final": 3.0, "saturation": 0.01,
            "chattering_vs_twin": 2.0}
@@ -86,7 +86,7 @@ def arm_identification(preset: ArmPreset, source: str, options: SimOptions | Non
         raise ConfigError("--identify", source, f"one of {IDENTIFY}")
     if source == "none":
         return None
-    from ..identify import from_model, identify
+    from ...identify import from_model, identify
 
     plant, ref = preset.make_plant(), preset.make_reference()
     opts = options if options is not None else _options(preset)
@@ -252,7 +252,7 @@ def arm_characteristics(preset: ArmPreset, controller: NSMC) -> dict[str, Any]:
     - ``reference_rate``: max |q_d''| / max |q_d'| per joint (rad/s; a sinusoid's
       angular frequency).
     """
-    from ..trajectories import reference_bounds
+    from ...trajectories import reference_bounds
 
     plant, ref = preset.make_plant(), preset.make_reference()
     m = int(plant.n_joints)

@@ -17,8 +17,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
-from .suite_report import leaderboard_markdown
+from ... import __version__
+from .report import leaderboard_markdown
 
 #: the arm figures embedded (the others stay in figures/), in this order
 EMBEDDED = ("suite_pareto.png", "suite_heatmap.png", "suite_box.png", "suite_learning.png")

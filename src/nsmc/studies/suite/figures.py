@@ -16,9 +16,9 @@ from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator, NullFormatter
 
-from ..figures import FIGURES, FigureContext, figure_group, register_figure
-from ..io import atomic_path
-from .suite_report import NSMC, cell_rankings, cell_stats, rankings, run_scores
+from ...figures import FIGURES, FigureContext, figure_group, register_figure
+from ...io import atomic_path
+from .report import NSMC, cell_rankings, cell_stats, rankings, run_scores
 
 DPI = 110
 

@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics as mt
-from ..errors import ConfigError
-from ..io import atomic_write_text
-from .any_arm import SKIP, TARGETS, arm_identification, evaluate_arm, parse_settings, write_doc
+from ... import metrics as mt
+from ...errors import ConfigError
+from ...io import atomic_write_text
+from .evaluate import SKIP, TARGETS, arm_identification, evaluate_arm, parse_settings, write_doc
 
 #: baselines whose saturation is counted (every registered preset but NSMC's own)
 NSMC_PRESETS = ("nsmc", "nsmc_recommended", "smc_model_free", "nsmc_recommended_model_free")
@@ -38,8 +38,8 @@ BASELINE_SATURATION = 0.05
 
 
 def _baseline_saturation(preset: Any, ident: Any, cycles: int) -> dict[str, Any]:
-    from ..controllers.registry import build_controller, presets
-    from ..sim import SimOptions, simulate
+    from ...controllers.registry import build_controller, presets
+    from ...sim import SimOptions, simulate
 
     plant, ref = preset.make_plant(), preset.make_reference()
     opts = SimOptions(Ts=preset.Ts)
@@ -71,7 +71,7 @@ def evaluate_population_arm(seed: int, index: int, identify: str, cycles: int, s
                             ) -> dict[str, Any]:
     """One generated arm's row (JSON-ready); ``settings``: NSMC hyperparameters of a
     variant (``--set``) for the controller and its twin."""
-    from ..plants.population import describe, population_arm
+    from ...plants.population import describe, population_arm
 
     preset = population_arm(seed, index)
     t0 = time.perf_counter()
@@ -106,7 +106,7 @@ def run_population(n: int, seed: int, out: Path, *, identify: str = "model",
                    jobs: int = 1, quiet: bool = False,
                    settings: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Every arm's row, from OUT/arms/<arm>-<tag>.json where it exists (resume)."""
-    from ..plants.population import population
+    from ...plants.population import population
 
     arms_dir = out / "arms"
     arms_dir.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,7 @@ of tau_max, the learning rate mu, the NN1 step (plain or normalised), the hidden
 derivative (printed or exact), NN2's adaptation on or off, and the factor on the
 normalising maxima of NN1's measured-state inputs X (``state_input_scale``; 1 is the
 rule's reference maxima). Every (point, arm) pair is one task running the recommended
-NSMC so changed and its twin from :func:`nsmc.experiments.any_arm.evaluate_arm` (the
+NSMC so changed and its twin from :func:`nsmc.studies.any_arm.evaluate.evaluate_arm` (the
 divergence check is not run: ``seeds`` 0). The question it answers: does any one rule
 meet every target on every arm?
 
@@ -28,15 +28,20 @@ from typing import Any
 
 import numpy as np
 
-from ..cli_format import HelpFormatter
-from ..controllers import NSMC
-from ..controllers.nsmc import recommended_sizing
-from ..errors import ConfigError
-from ..io import atomic_write_text, finished_json, output_folder, write_json
-from ..plants.arms import arm, arms
-from ..studies.rule import recommended_rule
-from .any_arm import SKIP, TARGETS, add_arm_arguments, evaluate_arm, variant
-from .parallel import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
+from ...cli_format import HelpFormatter
+from ...controllers import NSMC
+from ...controllers.nsmc import recommended_sizing
+from ...errors import ConfigError
+from ...experiments.parallel import (
+    add_scheduler_arguments,
+    check_scheduler,
+    compute_tasks,
+    study_points,
+)
+from ...io import atomic_write_text, finished_json, output_folder, write_json
+from ...plants.arms import arm, arms
+from ..rule import recommended_rule
+from .evaluate import SKIP, TARGETS, add_arm_arguments, evaluate_arm, variant
 
 #: the rule's choices crossed (the rule itself: 0.75, 0.2, plain, printed, True, 1.0)
 GRID: dict[str, tuple[Any, ...]] = {

@@ -4,7 +4,7 @@ combination of the open points' readings and the NN1 stabilisers, on Dask.
 Each point is ``NSMC.recommended(arm, reference)`` on the paper scenario with some
 hyperparameters changed (a grid over :data:`GRID`), run nominal and with the mid-run
 payload beside its exact twin and the sign-switching SMC; the claims are measured by
-the paper preset's own :func:`nsmc.experiments.paper.evaluate_claims`, thresholds
+the paper preset's own :func:`nsmc.studies.paper.preset.evaluate_claims`, thresholds
 unchanged. The question it answers: does any reading make C5 and C6 hold together with
 C2 and C4?
 
@@ -25,13 +25,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..cli_format import HelpFormatter
-from ..controllers import NSMC, Controller
-from ..errors import ConfigError
-from ..io import atomic_write_text, finished_json, output_folder, write_json
-from ..studies.rule import recommended_rule
-from .paper import PaperScenario, controller_metrics, evaluate_claims
-from .parallel import add_scheduler_arguments, check_scheduler, compute_tasks, study_points
+from ...cli_format import HelpFormatter
+from ...controllers import NSMC, Controller
+from ...errors import ConfigError
+from ...experiments.parallel import (
+    add_scheduler_arguments,
+    check_scheduler,
+    compute_tasks,
+    study_points,
+)
+from ...io import atomic_write_text, finished_json, output_folder, write_json
+from ..rule import recommended_rule
+from .preset import PaperScenario, controller_metrics, evaluate_claims
 
 #: the readings and stabilisers crossed, each a hyperparameter of NSMC and its values
 GRID: dict[str, tuple[Any, ...]] = {

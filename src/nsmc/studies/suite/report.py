@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from ... import __version__
 
 NSMC = "nsmc_recommended"
 #: bootstrap of a cell's median RMS over its seeds: resamples, confidence, seed
@@ -627,16 +627,16 @@ def insert_leaderboard(leaderboard: str, doc: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m nsmc.experiments.suite_report LEADERBOARD.md DOC.md``: put the
+    """``python -m nsmc.studies.suite.report LEADERBOARD.md DOC.md``: put the
     leaderboard into the document's generated block."""
     import sys
     from pathlib import Path
 
-    from ..io import atomic_write_text
+    from ...io import atomic_write_text
 
     args = list(sys.argv[1:] if argv is None else argv)
     if len(args) != 2:
-        print("usage: python -m nsmc.experiments.suite_report LEADERBOARD.md DOC.md",
+        print("usage: python -m nsmc.studies.suite.report LEADERBOARD.md DOC.md",
               file=sys.stderr)
         return 2
     board, doc = Path(args[0]), Path(args[1])

@@ -53,21 +53,21 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__, plots
-from .. import metrics as mt
-from ..controllers import NSMC, PD, SMC, ComputedTorque, Controller
-from ..controllers.nsmc import MODEL_FREE
-from ..controllers.paper_values import PAPER_G_INIT, PAPER_K_INIT
-from ..controllers.registry import build_controller, presets
-from ..errors import ConfigError
-from ..figures import FigureContext, figure_group, register_figure
-from ..io import to_jsonable
-from ..plants import TwoLinkArm
-from ..report import claim_numbers, claims_list, num
-from ..scenario import Scenario, scenario_metrics
-from ..scenario.document import Experiment, document
-from ..sim import SimOptions, SimulationResult
-from ..trajectories import final_cycle, paper_reference
+from ... import __version__, plots
+from ... import metrics as mt
+from ...controllers import NSMC, PD, SMC, ComputedTorque, Controller
+from ...controllers.nsmc import MODEL_FREE
+from ...controllers.paper_values import PAPER_G_INIT, PAPER_K_INIT
+from ...controllers.registry import build_controller, presets
+from ...errors import ConfigError
+from ...figures import FigureContext, figure_group, register_figure
+from ...io import to_jsonable
+from ...plants import TwoLinkArm
+from ...report import claim_numbers, claims_list, num
+from ...scenario import Scenario, scenario_metrics
+from ...scenario.document import Experiment, document
+from ...sim import SimOptions, SimulationResult
+from ...trajectories import final_cycle, paper_reference
 
 # Simulated time of the full reproduction, s: 50 reference cycles, chosen so that NN1
 # (trained online by feedback-error learning, mu = 0.04) has time to converge.
@@ -213,7 +213,7 @@ class PaperScenario:
         """The paper arm's identification from its model, or None (``identify``)."""
         if self.identify == "none":
             return None
-        from ..identify import from_model
+        from ...identify import from_model
 
         return from_model(self.plant(), self.reference(), self.Ts, options=self.options())
 
