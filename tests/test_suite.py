@@ -27,7 +27,7 @@ from nsmc.studies.suite.conditions import (
     MultiSineDisturbance,
     StepDisturbance,
     initial_error,
-    suite_scenario,
+    suite_condition,
 )
 from nsmc.studies.suite.run import (
     COLUMNS,
@@ -123,7 +123,7 @@ def test_a_recorded_config_resimulated_gives_the_saved_run(small):
     plant, ref = a.make_plant(), a.make_reference()
     opts = {k: v for k, v in cfg["options"].items()
             if k not in ("disturbance", "change_time", "change_plant")}
-    setup = suite_scenario(cfg["scenario"]).apply(arm_context(cfg["arm"], TINY))
+    setup = suite_condition(cfg["scenario"]).apply(arm_context(cfg["arm"], TINY))
     c = build_controller(cfg["controller"], plant, opts["Ts"], reference=ref)
     again = simulate(plant, c, ref, cfg["duration"], initial_error=cfg["initial_error"],
                      seed=cfg["seed"], options=SimOptions(
@@ -403,7 +403,7 @@ def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsy
 
 def test_noise_levant_sizes_one_bound_per_joint_and_a_suite_without_nominal_draws(tmp_path):
     ctx = arm_context("slotine_li", TINY)
-    L = suite_scenario("noise_levant").apply(ctx).options["levant_lipschitz"]
+    L = suite_condition("noise_levant").apply(ctx).options["levant_lipschitz"]
     q0 = ctx.reference.evaluate(np.zeros(1))[0][0]
     rows = np.abs(np.linalg.inv(ctx.plant.mass_matrix(q0))) @ np.asarray(ctx.plant.tau_max)
     np.testing.assert_allclose(L, rows, rtol=1e-3)  # 4 significant digits are recorded

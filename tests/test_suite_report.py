@@ -138,7 +138,7 @@ def test_current_noise_is_held_per_sample_seeded_and_independent_of_call_order()
 
 def test_each_run_gets_its_own_torque_noise_stream():
     ctx = suite_mod.arm_context("slotine_li", suite_mod.QUICK)
-    setup = suite_mod.suite_scenario("noise_encoder_current").apply(ctx)
+    setup = suite_mod.suite_condition("noise_encoder_current").apply(ctx)
     a = suite_mod._options(ctx, setup, 1).disturbance
     b = suite_mod._options(ctx, setup, 2).disturbance
     assert (a.seed, b.seed) == (1, 2) and not np.array_equal(a(0.0), b(0.0))

@@ -7,7 +7,7 @@ Three ways in, all resolved here with the same one-line errors:
   relative to the config's folder; ``"package.module:Name"`` for an importable module;
 * on the command line, ``nsmc --plugin my_registrations.py COMMAND ...``: the module is
   imported before the command is parsed, so what it registers (``register_arm``,
-  ``register_controller``, ``register_preset``, ``register_suite_scenario``,
+  ``register_controller``, ``register_preset``, ``register_suite_condition``,
   ``register_plant_kind``, metrics, figures) is known to the command;
 * an installed package's entry point in the group ``nsmc.plugins``, imported by every
   ``nsmc`` command.

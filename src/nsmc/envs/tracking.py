@@ -64,7 +64,7 @@ class TrackingEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     arm : str
         A registered arm (:func:`nsmc.plants.arms`) or a config file (``.toml``).
     scenario : str
-        A suite scenario (:func:`nsmc.studies.suite.conditions.suite_scenarios`).
+        A suite condition (:func:`nsmc.studies.suite.conditions.suite_conditions`).
     action : {"torque", "residual", "gains"}
         What the agent sets.
     controller : str

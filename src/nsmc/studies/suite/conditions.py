@@ -1,20 +1,22 @@
-"""The suite's scenarios: named faults applied to any standard arm, in one registry.
+"""The suite's conditions: named faults applied to any standard arm, in one registry.
 
-A scenario is a name, a sentence and a function ``apply(ctx) -> ScenarioSetup`` of an
+A condition (what ``nsmc suite --scenarios`` names, and the ``scenario`` of each suite
+run; not a :class:`nsmc.scenario.Scenario`, which is one whole run) is a name, a
+sentence and a function ``apply(ctx) -> ConditionSetup`` of an
 :class:`ArmContext` (the arm's plant, reference, sample time, run length and the
 peak torque its reference needs). The setup says what differs from the nominal run:
 simulator options (:class:`nsmc.sim.SimOptions` keywords: a disturbance, a mid-run
 plant change, sensors, delay, sample time) and, for model-based controllers, the
-error of their nominal model (``nominal_scale``). A scenario that cannot apply to an
+error of their nominal model (``nominal_scale``). A condition that cannot apply to an
 arm raises :class:`NotApplicable` with the reason (a friction change on an arm without
 friction, a payload on a plant that cannot carry one). Magnitudes are scaled per arm
 from the arm's own numbers, never tuned per arm by hand; :func:`describe` states them.
 
-Add a scenario in one place::
+Add a condition in one place::
 
-    @register_suite_scenario("my_fault", "What it does, in one sentence.")
+    @register_suite_condition("my_fault", "What it does, in one sentence.")
     def _my_fault(ctx):
-        return ScenarioSetup(options={"delay": True}, describe={"delay": "1 sample"})
+        return ConditionSetup(options={"delay": True}, describe={"delay": "1 sample"})
 """
 
 from __future__ import annotations
@@ -60,12 +62,12 @@ PLANT_STEP_PYTHON = 0.001
 
 
 class NotApplicable(Exception):  # noqa: N818 - a verdict, not an error
-    """A scenario or controller that cannot run on an arm, with the reason."""
+    """A condition or controller that cannot run on an arm, with the reason."""
 
 
 @dataclass(frozen=True)
 class ArmContext:
-    """What a scenario may use of an arm.
+    """What a condition may use of an arm.
 
     Attributes
     ----------
@@ -111,8 +113,8 @@ class ArmContext:
 
 
 @dataclass(frozen=True)
-class ScenarioSetup:
-    """What a scenario changes for one arm.
+class ConditionSetup:
+    """What a condition changes for one arm.
 
     Attributes
     ----------
@@ -131,44 +133,44 @@ class ScenarioSetup:
 
 
 @dataclass(frozen=True)
-class SuiteScenario:
-    """A registered scenario: name, one-sentence description, ``apply`` and whether it
+class SuiteCondition:
+    """A registered condition: name, one-sentence description, ``apply`` and whether it
     concerns only model-based controllers (the others run it as their nominal run)."""
 
     name: str
     description: str
-    apply: Callable[[ArmContext], ScenarioSetup]
+    apply: Callable[[ArmContext], ConditionSetup]
     model_only: bool = False
 
 
-_SCENARIOS: dict[str, SuiteScenario] = {}
+_CONDITIONS: dict[str, SuiteCondition] = {}
 
 
-def register_suite_scenario(name: str, description: str, apply: Callable[..., Any] | None = None,
+def register_suite_condition(name: str, description: str, apply: Callable[..., Any] | None = None,
                             *, model_only: bool = False) -> Any:
-    """Register ``apply(ctx) -> ScenarioSetup`` as scenario ``name`` (also as a
-    decorator: ``@register_suite_scenario(name, description)``). ``model_only``: the
-    scenario changes only what model-based controllers see."""
+    """Register ``apply(ctx) -> ConditionSetup`` as condition ``name`` (also as a
+    decorator: ``@register_suite_condition(name, description)``). ``model_only``: the
+    condition changes only what model-based controllers see."""
     if not (isinstance(name, str) and name.isidentifier()):
         raise ValueError(f"scenario name {name!r} must be an identifier")
 
-    def decorate(fn: Callable[[ArmContext], ScenarioSetup]) -> Callable[..., Any]:
-        _SCENARIOS[name] = SuiteScenario(name, description, fn, model_only)
+    def decorate(fn: Callable[[ArmContext], ConditionSetup]) -> Callable[..., Any]:
+        _CONDITIONS[name] = SuiteCondition(name, description, fn, model_only)
         return fn
 
     return decorate(apply) if apply is not None else decorate
 
 
-def suite_scenarios() -> dict[str, SuiteScenario]:
-    """Every registered scenario, in registration order."""
-    return dict(_SCENARIOS)
+def suite_conditions() -> dict[str, SuiteCondition]:
+    """Every registered condition, in registration order."""
+    return dict(_CONDITIONS)
 
 
-def suite_scenario(name: Any) -> SuiteScenario:
-    """The scenario ``name`` (ConfigError ``--scenarios`` if unknown)."""
-    s = _SCENARIOS.get(name) if isinstance(name, str) else None
+def suite_condition(name: Any) -> SuiteCondition:
+    """The condition ``name`` (ConfigError ``--scenarios`` if unknown)."""
+    s = _CONDITIONS.get(name) if isinstance(name, str) else None
     if s is None:
-        raise ConfigError("--scenarios", name, f"names from: {', '.join(_SCENARIOS)}")
+        raise ConfigError("--scenarios", name, f"names from: {', '.join(_CONDITIONS)}")
     return s
 
 
@@ -281,9 +283,9 @@ def _rounded(a: np.ndarray) -> list[float]:
 
 
 # --- the scenarios -------------------------------------------------------------------
-@register_suite_scenario("nominal", "The arm as modelled: exact sensors, no disturbance.")
-def _nominal(ctx: ArmContext) -> ScenarioSetup:
-    return ScenarioSetup()
+@register_suite_condition("nominal", "The arm as modelled: exact sensors, no disturbance.")
+def _nominal(ctx: ArmContext) -> ConditionSetup:
+    return ConditionSetup()
 
 
 def _variant(ctx: ArmContext) -> Any:
@@ -292,11 +294,11 @@ def _variant(ctx: ArmContext) -> Any:
     return ctx.plant
 
 
-@register_suite_scenario(
+@register_suite_condition(
     "payload", f"A tip payload added at mid-run: the largest of {PAYLOADS} kg whose inverse "
                f"dynamics along the reference stays within {PAYLOAD_MAX_RATIO:g} of the "
                f"torque limits.")
-def _payload(ctx: ArmContext) -> ScenarioSetup:
+def _payload(ctx: ArmContext) -> ConditionSetup:
     plant = _variant(ctx)
     limit = np.asarray(plant.tau_max, float)
     for mass in PAYLOADS:
@@ -306,61 +308,61 @@ def _payload(ctx: ArmContext) -> ScenarioSetup:
             raise NotApplicable(f"no payload on this arm ({exc.allowed})") from None
         peak = inverse_dynamics_peak(after, ctx.reference, ctx.period)
         if np.all(peak <= PAYLOAD_MAX_RATIO * limit):
-            return ScenarioSetup(
+            return ConditionSetup(
                 options={"change_time": ctx.mid, "change_plant": after},
                 describe={"payload_kg": mass, "time_s": ctx.mid,
                           "peak_torque_after": _rounded(peak)})
     raise NotApplicable(f"even {PAYLOADS[-1]} kg exceeds {PAYLOAD_MAX_RATIO:g} of the limits")
 
 
-def _model_error(scale: float) -> Callable[[ArmContext], ScenarioSetup]:
-    def apply(ctx: ArmContext) -> ScenarioSetup:
-        return ScenarioSetup(nominal_scale=scale, describe={"nominal_scale": scale})
+def _model_error(scale: float) -> Callable[[ArmContext], ConditionSetup]:
+    def apply(ctx: ArmContext) -> ConditionSetup:
+        return ConditionSetup(nominal_scale=scale, describe={"nominal_scale": scale})
     return apply
 
 
-register_suite_scenario(
+register_suite_condition(
     "model_minus30", f"Model-based controllers get a nominal model with every mass, inertia "
                      f"and friction coefficient at {1 - MODEL_ERROR:g} x the true one.",
     _model_error(1.0 - MODEL_ERROR), model_only=True)
-register_suite_scenario(
+register_suite_condition(
     "model_plus30", f"Model-based controllers get a nominal model with every mass, inertia "
                     f"and friction coefficient at {1 + MODEL_ERROR:g} x the true one.",
     _model_error(1.0 + MODEL_ERROR), model_only=True)
 
 
-@register_suite_scenario("friction_x2", "Viscous and Coulomb friction doubled at mid-run.")
-def _friction(ctx: ArmContext) -> ScenarioSetup:
+@register_suite_condition("friction_x2", "Viscous and Coulomb friction doubled at mid-run.")
+def _friction(ctx: ArmContext) -> ConditionSetup:
     plant = _variant(ctx)
     after = plant.changed(friction_scale=2.0)
     m = int(plant.n_joints)
     q, dq, tau = np.full(m, 0.3), np.full(m, 0.5), np.zeros(m)
     if np.array_equal(plant.forward_dynamics(q, dq, tau), after.forward_dynamics(q, dq, tau)):
         raise NotApplicable("the arm has no friction to double")
-    return ScenarioSetup(options={"change_time": ctx.mid, "change_plant": after},
+    return ConditionSetup(options={"change_time": ctx.mid, "change_plant": after},
                          describe={"friction_scale": 2.0, "time_s": ctx.mid})
 
 
-@register_suite_scenario(
+@register_suite_condition(
     "step_disturbance", f"A torque step of {STEP_SHARE:g} x the reference's peak torque per "
                         f"joint, from mid-run on.")
-def _step(ctx: ArmContext) -> ScenarioSetup:
+def _step(ctx: ArmContext) -> ConditionSetup:
     amp = STEP_SHARE * ctx.peak_torque
-    return ScenarioSetup(options={"disturbance": StepDisturbance(amp, ctx.mid)},
+    return ConditionSetup(options={"disturbance": StepDisturbance(amp, ctx.mid)},
                          describe={"amplitude_Nm": _rounded(amp), "start_s": ctx.mid})
 
 
-@register_suite_scenario(
+@register_suite_condition(
     "multisine_disturbance", f"d = a (2 + 2 sin 3t + sin 5t) N m from t = 0, a = "
                              f"{MULTISINE_SHARE:g} x the reference's peak torque per joint.")
-def _multisine(ctx: ArmContext) -> ScenarioSetup:
+def _multisine(ctx: ArmContext) -> ConditionSetup:
     a = MULTISINE_SHARE * ctx.peak_torque
-    return ScenarioSetup(options={"disturbance": MultiSineDisturbance(a)},
+    return ConditionSetup(options={"disturbance": MultiSineDisturbance(a)},
                          describe={"a_Nm": _rounded(a)})
 
 
-def _sensors(estimator: str) -> Callable[[ArmContext], ScenarioSetup]:
-    def apply(ctx: ArmContext) -> ScenarioSetup:
+def _sensors(estimator: str) -> Callable[[ArmContext], ConditionSetup]:
+    def apply(ctx: ArmContext) -> ConditionSetup:
         opts: dict[str, Any] = {"encoder_counts": ENCODER_COUNTS, "noise_q": POSITION_NOISE,
                                 "velocity_estimator": estimator}
         describe: dict[str, Any] = dict(opts)
@@ -374,33 +376,33 @@ def _sensors(estimator: str) -> Callable[[ArmContext], ScenarioSetup]:
                 raise NotApplicable("no finite torque limits to bound the acceleration")
             opts["levant_lipschitz"] = describe["levant_lipschitz"] = [
                 float(f"{v:.4g}") for v in ctx.accel_max]
-        return ScenarioSetup(options=opts, describe=describe)
+        return ConditionSetup(options=opts, describe=describe)
     return apply
 
 
-register_suite_scenario(
+register_suite_condition(
     "noise_backward_difference",
     f"{ENCODER_COUNTS}-count encoders plus Gaussian position noise (sd {POSITION_NOISE:g} "
     f"rad); velocity by backward difference of the measured positions.",
     _sensors("backward_difference"))
-register_suite_scenario(
+register_suite_condition(
     "noise_levant",
     "The same sensors; velocity by Levant's robust exact differentiator, L per joint = the "
     "largest acceleration of that joint the torque limits give at the reference's start.",
     _sensors("levant"))
 
 
-@register_suite_scenario(
+@register_suite_condition(
     "noise_encoder_current",
     f"Realistic sensors: {REALISTIC_ENCODER_COUNTS}-count joint encoders, velocity by "
     f"backward difference, and current-sensor noise as white torque noise of sd "
     f"{100 * CURRENT_NOISE_SHARE:g} % of each joint's torque limit, held per sample.")
-def _encoder_current(ctx: ArmContext) -> ScenarioSetup:
+def _encoder_current(ctx: ArmContext) -> ConditionSetup:
     limits = np.asarray(ctx.plant.tau_max, float)
     if not np.all(np.isfinite(limits)):
         raise NotApplicable("no finite torque limits to scale the current noise")
     sd = CURRENT_NOISE_SHARE * limits
-    return ScenarioSetup(
+    return ConditionSetup(
         options={"encoder_counts": REALISTIC_ENCODER_COUNTS,
                  "velocity_estimator": "backward_difference",
                  "disturbance": CurrentNoise(sd, ctx.Ts)},
@@ -409,16 +411,16 @@ def _encoder_current(ctx: ArmContext) -> ScenarioSetup:
                   "current_noise_sd_Nm": _rounded(sd)})
 
 
-@register_suite_scenario("delay", "A one-sample computation delay: u_k applied over "
+@register_suite_condition("delay", "A one-sample computation delay: u_k applied over "
                                   "[t_k+1, t_k+2).")
-def _delay(ctx: ArmContext) -> ScenarioSetup:
-    return ScenarioSetup(options={"delay": True}, describe={"delay_samples": 1})
+def _delay(ctx: ArmContext) -> ConditionSetup:
+    return ConditionSetup(options={"delay": True}, describe={"delay_samples": 1})
 
 
-@register_suite_scenario(
+@register_suite_condition(
     "ts_5ms", f"Sample time {SLOW_TS * 1e3:g} ms instead of the arm's own (controllers sized "
               f"for it by their rules).")
-def _slow(ctx: ArmContext) -> ScenarioSetup:
-    return ScenarioSetup(options={"Ts": SLOW_TS, "substeps": substeps_for(SLOW_TS,
+def _slow(ctx: ArmContext) -> ConditionSetup:
+    return ConditionSetup(options={"Ts": SLOW_TS, "substeps": substeps_for(SLOW_TS,
                                                                            ctx.compiled)},
                          describe={"Ts": SLOW_TS})

@@ -75,14 +75,14 @@ from ...scenario import Scenario, covers
 from ...sim import SimOptions, SimulationResult, simulate_batch
 from .conditions import (
     ArmContext,
+    ConditionSetup,
     NotApplicable,
-    ScenarioSetup,
     acceleration_bound,
     initial_error,
     inverse_dynamics_peak,
     substeps_for,
-    suite_scenario,
-    suite_scenarios,
+    suite_condition,
+    suite_conditions,
 )
 
 #: the metrics of a suite row, in CSV order: the issue's columns first (worst_cycle_rms
@@ -296,7 +296,7 @@ def _arm_context(name: str, mode: Mode, source: str | None, thread: int) -> ArmC
                           np.zeros(1))[0][0]), compiled=compiled_arm(plant))
 
 
-def _options(ctx: ArmContext, setup: ScenarioSetup, seed: int = 0) -> SimOptions:
+def _options(ctx: ArmContext, setup: ConditionSetup, seed: int = 0) -> SimOptions:
     kw: dict[str, Any] = {"Ts": ctx.Ts, "substeps": substeps_for(ctx.Ts, ctx.compiled)}
     kw.update(setup.options)
     kw["noise_seed"] = int(seed)
@@ -306,14 +306,14 @@ def _options(ctx: ArmContext, setup: ScenarioSetup, seed: int = 0) -> SimOptions
     return SimOptions(**kw)
 
 
-def run_duration(ctx: ArmContext, setup: ScenarioSetup) -> float:
+def run_duration(ctx: ArmContext, setup: ConditionSetup) -> float:
     """The arm's run length on the scenario's sample grid (a scenario may change Ts), so
     that the last sample closes the final cycle."""
     Ts = float(setup.options.get("Ts", ctx.Ts))
     return ctx.duration if Ts == ctx.Ts else math.ceil(ctx.duration / Ts - 1e-6) * Ts
 
 
-def _build(ctx: ArmContext, setup: ScenarioSetup, controller: str) -> Any:
+def _build(ctx: ArmContext, setup: ConditionSetup, controller: str) -> Any:
     """The controller for the arm and scenario, by its sizing rule (NotApplicable with
     the reason if its rule refuses the arm)."""
     hyper: dict[str, Any] = {}
@@ -329,7 +329,7 @@ def _build(ctx: ArmContext, setup: ScenarioSetup, controller: str) -> Any:
 
 
 # --- planning ------------------------------------------------------------------------
-def run_config(ctx: ArmContext, setup: ScenarioSetup, scenario: str, controller_name: str,
+def run_config(ctx: ArmContext, setup: ConditionSetup, scenario: str, controller_name: str,
                seed: int, controller: Any, source: str | None = None) -> dict[str, Any]:
     """Everything that defines one run, as JSON data (recorded with it, and hashed into
     its id: a changed sizing rule, option, magnitude or controller kernel is a new
@@ -393,7 +393,7 @@ def plan(arms: Sequence[str] | dict[str, str | None], scenarios: Sequence[str],
                 "compiled" if compiled_arm(ctx.plant) else "python",
             "joint_names": _joint_names(ctx.plant), "setups": {}}
         for s in scenarios:
-            sc = suite_scenario(s)
+            sc = suite_condition(s)
             try:
                 setup = sc.apply(ctx)
                 arm_info[a]["setups"][s] = to_jsonable(setup.describe)
@@ -420,8 +420,8 @@ def plan(arms: Sequence[str] | dict[str, str | None], scenarios: Sequence[str],
                             for sd in seeds],
                     "needs_model": bool(built.needs_model)})
     return Plan(cells, na, arm_info,
-                {s: {"description": suite_scenario(s).description,
-                     "model_only": suite_scenario(s).model_only} for s in scenarios},
+                {s: {"description": suite_condition(s).description,
+                     "model_only": suite_condition(s).model_only} for s in scenarios},
                 list(controllers), mode)
 
 
@@ -432,7 +432,7 @@ def _joint_names(plant: Any) -> list[str]:
 
 
 # --- one cell (a Dask task) ----------------------------------------------------------
-def _scenario(ctx: ArmContext, setup: ScenarioSetup, cell: dict[str, Any], seed: int,
+def _scenario(ctx: ArmContext, setup: ConditionSetup, cell: dict[str, Any], seed: int,
               rid: str) -> Scenario:
     controller = _build(ctx, setup, cell["controller"])
     config = run_config(ctx, setup, cell["scenario"], cell["controller"], seed, controller,
@@ -456,7 +456,7 @@ def suite_run(arm: str, scenario: str = "nominal", controller: str = "nsmc_recom
     apply to the arm."""
     try:
         (name, src), = expand_arms([arm]).items()
-        chosen = suite_scenario(scenario)
+        chosen = suite_condition(scenario)
     except ConfigError as exc:  # named as this function's arguments, not the flags
         raise ConfigError({"--arms": "arm"}.get(exc.field, "scenario"), exc.value,
                           exc.allowed) from None
@@ -488,7 +488,7 @@ def run_cell(cell: dict[str, Any], mode: Mode, out_dir: str) -> int:
     if not todo:
         return 0
     ctx = arm_context(cell["arm"], mode, cell.get("arm_source"))
-    setup = suite_scenario(cell["scenario"]).apply(ctx)
+    setup = suite_condition(cell["scenario"]).apply(ctx)
     scenarios = [_scenario(ctx, setup, cell, sd, rid) for sd, rid in todo]
     t0 = time.perf_counter()
     results = _run_batch(scenarios) if compiled_arm(ctx.plant) else None
@@ -590,7 +590,7 @@ def run_suite(out_dir: str | Path, *, arms: Sequence[str] | None = None,
     check_scheduler(scheduler)
     check_effort_budget(effort_budget)
     arm_names = expand_arms(arms)
-    scen_names = list(scenarios) if scenarios is not None else list(suite_scenarios())
+    scen_names = list(scenarios) if scenarios is not None else list(suite_conditions())
     ctrl_names = list(controllers) if controllers is not None else list(presets())
     t_start = time.perf_counter()
     p = plan(arm_names, scen_names, ctrl_names, mode)
@@ -810,7 +810,7 @@ def _main(args: argparse.Namespace) -> int:
         s.strip() for s in args.arms.split(",") if s.strip()]
     expand_arms(arms)  # refused here, before anything runs
     check_effort_budget(args.effort_budget)
-    scenarios = parse_names(args.scenarios, list(suite_scenarios()), "--scenarios")
+    scenarios = parse_names(args.scenarios, list(suite_conditions()), "--scenarios")
     controllers = parse_names(args.controllers, list(presets()), "--controllers")
     mode = mode_from_args(args)
     if args.workers is not None and args.workers < 1:
