@@ -96,15 +96,6 @@ def compute_tasks(tasks: list[Any], scheduler: str, client: Any, workers: int | 
         return list(dask.compute(*tasks, **kw))
 
 
-def add_scheduler_arguments(p: Any) -> None:
-    """The ``--scheduler`` and ``--workers`` options of the commands that run on Dask."""
-    p.add_argument("--scheduler", metavar="NAME", default="processes",
-                   help="processes | threads | synchronous | tcp://host:port "
-                        "(default %(default)s)")
-    p.add_argument("--workers", metavar="N", type=int, default=None,
-                   help="local worker processes (default: all cores)")
-
-
 @contextlib.contextmanager
 def folder_lock(out: Path, what: str = "sweep") -> Iterator[None]:
     """Hold an exclusive lock on ``out/.<what>.lock`` (ConfigError if another ``what``

@@ -15,10 +15,9 @@ point whose file exists is not run again, so an interrupted sweep resumes where 
 stopped and a finished one re-reads its results. At the end ``sweep.json`` and
 ``sweep.csv`` (one row per point and joint) collect every point.
 
-Points run as Dask tasks (:mod:`nsmc.experiments.parallel`): ``scheduler="processes"``
-(default, all local cores), ``"threads"``, ``"synchronous"`` (in-process, for
-debugging) or the address of a Dask distributed scheduler (``tcp://host:8786``) to
-spread a sweep over machines.
+Points run as Dask tasks: ``scheduler="processes"`` (default, all local cores),
+``"threads"``, ``"synchronous"`` (in-process, for debugging) or the address of a
+Dask distributed scheduler (``tcp://host:8786``) to spread a sweep over machines.
 """
 
 from __future__ import annotations
@@ -34,12 +33,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..io import atomic_write_text, output_folder, remove_stale_temporaries, to_jsonable, write_json
 from ..metrics import metric_names
 from .parallel import (
-    add_scheduler_arguments,
     check_scheduler,
     compute_tasks,
     folder_lock,
@@ -198,36 +195,3 @@ def _csv(rows: list[dict[str, Any]], keys: list[str]) -> str:
             w.writerow([r["id"], *(r["point"][k] for k in keys), j + 1, r["success"],
                         *["" if v is None else v for v in vals]])
     return buf.getvalue()
-
-
-def register(sub: Any) -> None:
-    p = sub.add_parser("sweep", help="run (or resume) a parameter sweep with Dask",
-                       description=__doc__, formatter_class=HelpFormatter)
-    p.add_argument("config", help="scenario config with a [sweep] table (TOML)")
-    p.add_argument("--out", metavar="DIR", default=None,
-                   help="output folder (default results/<name>/)")
-    add_scheduler_arguments(p)
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar (nor the note that kernels are being compiled)")
-    p.set_defaults(func=_main)
-
-
-def _main(args: Any) -> int:
-    from ..scenario.config import read_toml
-
-    path = Path(args.config)
-    spec = read_toml(path)
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers", args.workers, "an integer >= 1")
-    out = Path(args.out) if args.out else Path("results") / path.stem
-    res = run_sweep(spec, out, base=path.parent, scheduler=args.scheduler,
-                    workers=args.workers, progress=not args.no_progress)
-    ok = sum(bool(r["success"]) for r in res["points"])
-    print(f"{path.stem}: {res['n_points']} points ({res['n_run_now']} run now, "
-          f"{res['n_points'] - res['n_run_now']} from earlier), {ok} successful; "
-          f"wrote {out}/sweep.csv")
-    if ok < res["n_points"]:
-        print(f"nsmc sweep: {res['n_points'] - ok} of {res['n_points']} points failed "
-              f"(their messages are in sweep.csv and points/)", file=sys.stderr)
-        return 1
-    return 0

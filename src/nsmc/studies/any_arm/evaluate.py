@@ -397,7 +397,7 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
 
 def standard_main(args: argparse.Namespace) -> int:
     """nsmc any-arm over standard and config arms (the flags checked by
-    nsmc.experiments.any_arm_command)."""
+    nsmc.cli.any_arm)."""
     for flag, value, default in (("--seed", args.seed, 0), ("--jobs", args.jobs, 1),
                                  ("--baselines", args.baselines, False)):
         if value != default:
@@ -457,10 +457,3 @@ def standard_main(args: argparse.Namespace) -> int:
     print(text)
     print(f"nsmc any-arm: wrote {out / 'any_arm.md'}", file=sys.stderr)
     return 0
-
-
-def add_arm_arguments(p: argparse.ArgumentParser) -> None:
-    """--arms and --cycles, as nsmc any-arm and nsmc any-arm-study read them."""
-    p.add_argument("--arms", default=None, help="comma-separated arm names (default: all)")
-    p.add_argument("--cycles", type=int, default=10, help="reference cycles per run "
-                   "(default %(default)s)")

@@ -18,22 +18,18 @@ studies out of one folder. ``any_arm_study.md`` ranks the points by targets met;
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import itertools
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ...cli_format import HelpFormatter
 from ...controllers import NSMC
 from ...controllers.nsmc import recommended_sizing
 from ...errors import ConfigError
 from ...experiments.parallel import (
-    add_scheduler_arguments,
     check_scheduler,
     compute_tasks,
     study_points,
@@ -41,7 +37,7 @@ from ...experiments.parallel import (
 from ...io import atomic_write_text, finished_json, output_folder, write_json
 from ...plants.arms import arm, arms
 from ..rule import recommended_rule
-from .evaluate import SKIP, TARGETS, add_arm_arguments, evaluate_arm, variant
+from .evaluate import SKIP, TARGETS, evaluate_arm, variant
 
 #: the rule's choices crossed (the rule itself: 0.75, 0.2, plain, printed, True, 1.0)
 GRID: dict[str, tuple[Any, ...]] = {
@@ -174,28 +170,3 @@ def to_markdown(study: dict[str, Any]) -> str:
         lines.append("| " + " | ".join(str(r["point"][k]) for k in keys) + f" | {r['met']} | "
                      + " | ".join(_cell(r["runs"][n]) for n in names) + " |")
     return "\n".join(lines) + "\n"
-
-
-def register(sub: Any) -> None:
-    p = sub.add_parser("any-arm-study", help="the any-arm targets for a grid of variants "
-                       "of the recommended rule, on Dask", description=__doc__,
-                       formatter_class=HelpFormatter)
-    add_arm_arguments(p)
-    p.add_argument("--quick", action="store_true", help="a 2-point grid (NN1 scale 0.5, "
-                   "1.0) instead of the full one")
-    p.add_argument("--out", metavar="DIR", default="results/any_arm_study",
-                   help="output folder (default %(default)s)")
-    add_scheduler_arguments(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    names = None if args.arms is None else [s for s in args.arms.split(",") if s]
-    res = run_study(args.out, arm_names=names, cycles=args.cycles, scheduler=args.scheduler,
-                    workers=args.workers, progress=not args.no_progress,
-                    grid=QUICK_GRID if args.quick else GRID)
-    print(to_markdown(res))
-    print(f"nsmc any-arm-study: {res['n_run_now']} of {res['n_points'] * len(res['arms'])} "
-          f"runs now; wrote {Path(args.out) / 'any_arm_study.md'}", file=sys.stderr)
-    return 0

@@ -16,20 +16,16 @@ interrupted study resumes, and a lock keeps two studies out of one folder.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import itertools
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ...cli_format import HelpFormatter
 from ...controllers import NSMC, Controller
 from ...errors import ConfigError
 from ...experiments.parallel import (
-    add_scheduler_arguments,
     check_scheduler,
     compute_tasks,
     study_points,
@@ -172,25 +168,3 @@ def _pair(v: Any) -> str:
     if not v:
         return "-"
     return " / ".join("-" if x is None else f"{x:.3g}" for x in v)
-
-
-def register(sub: Any) -> None:
-    p = sub.add_parser("claims-study", help="the paper's claims for the recommended NSMC "
-                       "over every reading and stabiliser, on Dask", description=__doc__,
-                       formatter_class=HelpFormatter)
-    p.add_argument("--out", metavar="DIR", default="results/claims_study",
-                   help="output folder (default %(default)s)")
-    p.add_argument("--duration", metavar="S", type=float, default=40.0,
-                   help="simulated seconds per run (default %(default)s)")
-    add_scheduler_arguments(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    res = run_study(args.out, duration=args.duration, scheduler=args.scheduler,
-                    workers=args.workers, progress=not args.no_progress)
-    print(to_markdown(res))
-    print(f"nsmc claims-study: {res['n_run_now']} of {res['n_points']} points run now; "
-          f"wrote {Path(args.out) / 'claims_study.md'}", file=sys.stderr)
-    return 0

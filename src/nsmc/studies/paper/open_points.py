@@ -12,16 +12,16 @@ from __future__ import annotations
 import json
 import math
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ...cli_format import HelpFormatter
 from ...controllers import NSMC, SMC
 from ...controllers.nsmc import recommended_sizing
 from ...errors import ConfigError
 from ...experiments.cold_start import say_if_compiling
-from ...io import atomic_write_text, output_folder
+from ...io import atomic_write_text
 from ...plants import TwoLinkArm
 from ...scenario import Scenario, scenario_metrics
 from ...sim import SimOptions
@@ -179,30 +179,16 @@ def to_markdown(study: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def register(sub: Any) -> None:
-    p = sub.add_parser("study", help="measure every reading of the paper's open points",
-                       description=__doc__, formatter_class=HelpFormatter)
-    p.add_argument("--out", metavar="DIR", default="results/study",
-                   help="output folder (default %(default)s)")
-    p.add_argument("--duration", metavar="S", type=float, default=100.0,
-                   help="simulated seconds per run (default %(default)s)")
-    p.add_argument("--variants", metavar="A,B,...", default=None,
-                   help=f"comma-separated subset of: {', '.join(VARIANTS)}")
-    p.add_argument("--seed", metavar="N", type=int, default=0,
-                   help="NN1 initialisation seed (default 0)")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar (nor the note that kernels are being compiled)")
-    p.set_defaults(func=_main)
-
-
-def _main(args: Any) -> int:
-    variants = None if args.variants is None else [v.strip() for v in args.variants.split(",")]
-    out = output_folder(args.out)
+def write_study(out: Path, duration: float = 100.0, variants: list[str] | None = None,
+                seed: int = 0, progress: bool = True) -> str:
+    """Run the study and write ``study.json`` and ``study.md`` into ``out`` (created; the
+    folders made for it are removed again if the study is refused or fails); returns
+    the markdown."""
     # an unwritable place fails here, not after the runs; refused input leaves nothing
     made = [p for p in (out, *out.parents) if not p.exists()]
     out.mkdir(parents=True, exist_ok=True)
     try:
-        study = run_study(args.duration, variants, args.seed, progress=not args.no_progress)
+        study = run_study(duration, variants, seed, progress=progress)
     except BaseException:
         for folder in made:  # the innermost first; each still empty
             try:
@@ -213,6 +199,4 @@ def _main(args: Any) -> int:
     atomic_write_text(out / "study.json", json.dumps(study, indent=2, allow_nan=True))
     md = to_markdown(study)
     atomic_write_text(out / "study.md", md)
-    print(md)
-    print(f"nsmc study: wrote {out}/study.md and {out}/study.json")
-    return 0
+    return md

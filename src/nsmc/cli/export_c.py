@@ -57,10 +57,10 @@ def register(sub: Any) -> None:
 def _main(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..deploy.c_options import export_options
+    from ..deploy.export_c import EXAMPLE_NAME, render, render_example, write_export
     from ..io import atomic_write_text
     from ..scenario.config import load_config, read_toml
-    from .c_options import export_options
-    from .export_c import EXAMPLE_NAME, render, render_example, write_export
 
     if "sweep" in read_toml(args.config):
         raise ConfigError("CONFIG", args.config, "a scenario without a [sweep] table")

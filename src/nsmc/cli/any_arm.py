@@ -6,11 +6,12 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..cli_format import HelpFormatter
 from ..errors import ConfigError
 from ..studies.any_arm import evaluate as any_arm
-from ..studies.any_arm.evaluate import IDENTIFY, SKIP, add_arm_arguments, standard_main
+from ..studies.any_arm.evaluate import IDENTIFY, SKIP, standard_main
 from ..studies.any_arm.population import population_main
+from .format import HelpFormatter
+from .options import add_arm_arguments
 
 
 def _main(args: argparse.Namespace) -> int:

@@ -14,36 +14,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
-from ..cli_format import HelpFormatter
 from ..controllers.checks import plant_support
-from ..errors import ConfigError
-from ..plants.base import Plant, missing_members
-from ..plugins import load_object
-
-
-def plant_and_task(spec: str) -> tuple[Any, float, Any]:
-    """(plant, Ts, reference) of a ``file.py:Name`` spec (Ts 0.002 s, no reference) or
-    of a config file."""
-    if spec.endswith(".toml"):
-        from ..scenario.config import plant_from_dict, read_toml
-        from ..trajectories import reference_from_dict
-
-        cfg = read_toml(spec)
-        plant = plant_from_dict(dict(cfg.get("plant", {})), Path(spec).parent)
-        Ts = cfg.get("sim", {}).get("Ts", 0.002)
-        ref = reference_from_dict(dict(cfg.get("reference", {"kind": "paper"})),
-                                  n_joints=int(plant.n_joints))
-        return plant, float(Ts), ref
-    make = load_object(spec, "PLANT")
-    plant = make() if isinstance(make, type) or not isinstance(make, Plant) else make
-    missing = missing_members(plant, "Plant")
-    if missing:
-        raise ConfigError("PLANT", spec, f"a plant: {type(plant).__name__} lacks "
-                                         f"{', '.join(missing)}")
-    return plant, 0.002, None
+from ..scenario.arm import plant_and_task
+from .format import HelpFormatter
 
 
 def _main(args: argparse.Namespace) -> int:

@@ -1,7 +1,8 @@
 """The ``nsmc`` command: parse, call the library, print.
 
-Each subcommand lives in its own module exposing ``register(subparsers)``, which adds
-a parser whose ``func(args) -> int`` runs it. Bad input (a ConfigError or an argparse
+Each subcommand lives in its own module of this package (:data:`COMMANDS`) exposing
+``register(subparsers)``, which adds a parser whose ``func(args) -> int`` runs it: the
+command's arguments, checked, and a call into the library. Bad input (a ConfigError or an argparse
 error) prints one line and exits with status 2, without a traceback.
 """
 
@@ -12,29 +13,30 @@ import importlib
 import sys
 from typing import NoReturn
 
-from . import __version__
-from .errors import ConfigError
-from .identify.experiment import IdentificationError
-from .plugins import load_entry_points, load_plugins
+from .. import __version__
+from ..errors import ConfigError
+from ..identify.experiment import IdentificationError
+from ..plugins import load_entry_points, load_plugins
 
 # modules providing register(subparsers)
 COMMANDS = [
-    "nsmc.studies.paper.reproduce",
-    "nsmc.experiments.run_config",
-    "nsmc.studies.paper.open_points",
-    "nsmc.experiments.sweep",
-    "nsmc.experiments.table",
-    "nsmc.experiments.any_arm_command",
-    "nsmc.studies.any_arm.study",
-    "nsmc.studies.paper.claims_study",
-    "nsmc.studies.suite.run",
-    "nsmc.experiments.check_plant_command",
-    "nsmc.identify.cli",
-    "nsmc.deploy.export_cli",
-    "nsmc.deploy.robot_sim",
-    "nsmc.deploy.serve",
-    "nsmc.deploy.mcap_log",
-    "nsmc.deploy.franka",
+    "nsmc.cli.reproduce",
+    "nsmc.cli.run",
+    "nsmc.cli.study",
+    "nsmc.cli.sweep",
+    "nsmc.cli.table",
+    "nsmc.cli.any_arm",
+    "nsmc.cli.any_arm_study",
+    "nsmc.cli.claims_study",
+    "nsmc.cli.suite",
+    "nsmc.cli.check_plant",
+    "nsmc.cli.identify",
+    "nsmc.cli.check",
+    "nsmc.cli.export_c",
+    "nsmc.cli.robot_sim",
+    "nsmc.cli.serve",
+    "nsmc.cli.mcap",
+    "nsmc.cli.franka_model",
 ]
 
 
@@ -111,6 +113,3 @@ def main(argv: list[str] | None = None) -> int:
         print("nsmc: interrupted", file=sys.stderr)
         return 130
 
-
-if __name__ == "__main__":
-    sys.exit(main())

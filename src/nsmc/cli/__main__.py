@@ -1,0 +1,7 @@
+"""``python -m nsmc.cli``: the ``nsmc`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
