@@ -8,7 +8,16 @@ inside functions and under ``if TYPE_CHECKING`` alike), and:
   importing inside a function is still a cycle);
 - data flows one way: controllers know no plant, simulator or experiment; plants no
   controller; the simulator no experiment; metrics, figures and reports no experiment
-  and no simulator; generic modules know no preset (the paper).
+  and no simulator;
+- the scenario (``nsmc.scenario``) knows no experiment, study or command; the generic
+  framework (``nsmc.experiments``) no study and no preset; deploy and identify no
+  experiment (beyond the scenario), study or command, the Gymnasium env no study but
+  the suite (its episodes are the suite's runs); a study imports no other study (the
+  paper, any-arm and suite packages share only the framework, the scenario and
+  ``nsmc.studies.rule``);
+- the command line (``nsmc.cli``) is imported by nothing else, no other module builds a
+  parser, and a command module is thin: ``register`` and private helpers, no class and
+  no public function (those belong to the library).
 """
 
 from __future__ import annotations
@@ -28,7 +37,8 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-MODULES = {_module_name(p): (p.name == "__init__.py", ast.parse(p.read_text()))
+MODULES: dict[str, tuple[bool, ast.Module]] = {
+    _module_name(p): (p.name == "__init__.py", ast.parse(p.read_text()))
            for p in sorted(SRC.rglob("*.py"))}
 
 
@@ -134,20 +144,36 @@ def test_the_cycle_check_sees_a_cycle_made_by_a_lazy_import():
 
 # the capability protocols (typing only, no plant) may be imported by any part
 PROTOCOLS = {"nsmc.plants.base"}
+FRAMEWORK = ("nsmc.scenario", "nsmc.experiments", "nsmc.studies", "nsmc.cli")
+STUDIES = ("nsmc.studies.paper", "nsmc.studies.any_arm", "nsmc.studies.suite")
+#: what sits above a study: it may not import these
+ABOVE_STUDIES = ("nsmc.cli", "nsmc.deploy", "nsmc.envs")
 FORBIDDEN = [
     # (modules under this prefix, must not import modules under these prefixes)
-    ("nsmc.controllers", ("nsmc.plants", "nsmc.sim", "nsmc.experiments", "nsmc.metrics",
-                          "nsmc.plots", "nsmc.report")),
-    ("nsmc.plants", ("nsmc.controllers", "nsmc.sim", "nsmc.experiments", "nsmc.metrics")),
-    ("nsmc.sim", ("nsmc.experiments", "nsmc.metrics", "nsmc.plots", "nsmc.report")),
-    ("nsmc.metrics", ("nsmc.experiments", "nsmc.plots", "nsmc.report", "nsmc.sim.simulator")),
-    ("nsmc.figures", ("nsmc.experiments", "nsmc.sim.simulator")),
-    ("nsmc.plots", ("nsmc.experiments", "nsmc.sim.simulator", "nsmc.report")),
-    ("nsmc.report", ("nsmc.experiments", "nsmc.sim", "nsmc.plots")),
+    ("nsmc.controllers", ("nsmc.plants", "nsmc.sim", "nsmc.metrics", "nsmc.plots",
+                          "nsmc.report", *FRAMEWORK)),
+    ("nsmc.plants", ("nsmc.controllers", "nsmc.sim", "nsmc.metrics", *FRAMEWORK)),
+    ("nsmc.sim", ("nsmc.metrics", "nsmc.plots", "nsmc.report", *FRAMEWORK)),
+    ("nsmc.metrics", ("nsmc.plots", "nsmc.report", "nsmc.sim.simulator", *FRAMEWORK)),
+    ("nsmc.figures", ("nsmc.sim.simulator", *FRAMEWORK)),
+    ("nsmc.plots", ("nsmc.sim.simulator", "nsmc.report", *FRAMEWORK)),
+    ("nsmc.report", ("nsmc.sim", "nsmc.plots", *FRAMEWORK)),
     ("nsmc.trajectories", ("nsmc.controllers", "nsmc.plants", "nsmc.sim")),
-    ("nsmc.experiments.pipeline", ("nsmc.studies.paper.preset", "nsmc.studies.paper.reproduce")),
-    ("nsmc.scenario.config", ("nsmc.studies.paper.preset",)),
-    ("nsmc.experiments.sweep", ("nsmc.studies.paper.preset",)),
+    # the scenario and its config reading: what deploy, identify and the env stand on
+    ("nsmc.scenario", ("nsmc.experiments", "nsmc.studies", "nsmc.cli", "nsmc.deploy",
+                       "nsmc.envs")),
+    # the generic framework: no study, no preset (the recommended rule's readings, the
+    # paper's values)
+    ("nsmc.experiments", ("nsmc.studies", "nsmc.cli", "nsmc.deploy", "nsmc.envs",
+                          "nsmc.controllers.nsmc", "nsmc.controllers.paper_values")),
+    ("nsmc.deploy", ("nsmc.experiments", "nsmc.studies", "nsmc.cli", "nsmc.envs")),
+    # (identify runs its experiment on a robot through deploy's packets)
+    ("nsmc.identify", ("nsmc.experiments", "nsmc.studies", "nsmc.cli", "nsmc.envs")),
+    # an episode of the env is a run of the suite's grid (nsmc.studies.suite.run)
+    ("nsmc.envs", ("nsmc.experiments", "nsmc.cli", "nsmc.studies.paper",
+                   "nsmc.studies.any_arm")),
+    ("nsmc.studies.rule", (*STUDIES, *ABOVE_STUDIES)),
+    *[(study, (*(s for s in STUDIES if s != study), *ABOVE_STUDIES)) for study in STUDIES],
 ]
 
 
@@ -159,9 +185,124 @@ def test_data_flows_one_way(prefix, forbidden):
     assert not bad, bad
 
 
+def _violations(prefix: str, forbidden: tuple[str, ...], extra: dict[str, str] | None = None
+                ) -> list[tuple[str, str]]:
+    """(module, forbidden import) under ``prefix``; ``extra``: source added to a module."""
+    out = []
+    for m in MODULES:
+        if not (m == prefix or m.startswith(prefix + ".")):
+            continue
+        deps = _deps(m) | (_deps(m, ast.parse(extra[m])) if extra and m in extra else set())
+        out += [(m, d) for d in sorted(deps) if d not in PROTOCOLS
+                and any(d == f or d.startswith(f + ".") for f in forbidden)]
+    return out
+
+
+def test_the_one_way_rules_see_a_broken_boundary():
+    """Each new boundary fails on the import that would break it (the shapes this
+    package had before its split: deploy on the pipeline, the sweep on NSMC's readings,
+    the suite on the any-arm study, a study on the command line, ...)."""
+    rules = dict(FORBIDDEN)
+    shapes = [
+        ("nsmc.deploy", "nsmc.deploy.serve",
+         "from ..experiments.pipeline import run_experiment"),
+        ("nsmc.experiments", "nsmc.experiments.sweep", "from ..controllers import nsmc"),
+        ("nsmc.experiments", "nsmc.experiments.sweep",
+         "from ..studies.rule import recommended_rule"),
+        ("nsmc.studies.suite", "nsmc.studies.suite.run",
+         "from ..any_arm.evaluate import evaluate_arm"),
+        ("nsmc.studies.paper", "nsmc.studies.paper.reproduce",
+         "from ...cli.format import HelpFormatter"),
+        ("nsmc.envs", "nsmc.envs.tracking", "from ..studies.paper.preset import PaperScenario"),
+        ("nsmc.scenario", "nsmc.scenario.config",
+         "from ..experiments.pipeline import run_experiment"),
+        ("nsmc.identify", "nsmc.identify.check", "from ..cli.identify import register"),
+    ]
+    for prefix, module, source in shapes:
+        assert not _violations(prefix, rules[prefix]), prefix
+        assert _violations(prefix, rules[prefix], {module: source}), (prefix, source)
+
+
+#: modules of nsmc.cli that are not commands
+COMMAND_HELPERS = {"nsmc.cli", "nsmc.cli.__main__", "nsmc.cli.format", "nsmc.cli.options"}
+
+
+def _parser_calls(tree: ast.AST) -> list[str]:
+    """Where ``tree`` builds a command-line parser (argparse's parser, subparsers or
+    arguments)."""
+    out = []
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Call):
+            name = (n.func.attr if isinstance(n.func, ast.Attribute)
+                    else n.func.id if isinstance(n.func, ast.Name) else "")
+            if name in ("add_parser", "add_subparsers", "add_argument", "ArgumentParser"):
+                out.append(name)
+    return out
+
+
+def _outside_cli(tree_of: dict[str, ast.Module] | None = None) -> dict[str, list[str]]:
+    """Modules outside nsmc.cli that import it or build a parser."""
+    bad: dict[str, list[str]] = {}
+    for m, (_, tree) in MODULES.items():
+        if m == "nsmc.cli" or m.startswith("nsmc.cli."):
+            continue
+        tree = (tree_of or {}).get(m, tree)
+        found = sorted(d for d in _deps(m, tree) if d == "nsmc.cli" or d.startswith("nsmc.cli."))
+        found += _parser_calls(tree)
+        if found:
+            bad[m] = found
+    return bad
+
+
+def test_only_the_command_line_parses_arguments():
+    assert not _outside_cli()
+
+
+def test_the_command_line_check_sees_a_parser_in_the_library():
+    """A ``register`` left in a library module (the shape every command had before
+    nsmc.cli), or a library module reaching up into the command line, fails."""
+    leftover = ast.parse("def register(sub):\n    p = sub.add_parser('x')\n"
+                         "    p.add_argument('--out')\n")
+    upward = ast.parse("from ..cli.options import add_scheduler_arguments\n")
+    assert _outside_cli({"nsmc.studies.suite.run": leftover}) == {
+        "nsmc.studies.suite.run": ["add_parser", "add_argument"]}
+    assert list(_outside_cli({"nsmc.experiments.sweep": upward})) == ["nsmc.experiments.sweep"]
+
+
+def _thick(module: str, tree: ast.Module | None = None) -> list[str]:
+    """What a command module holds beside ``register`` and private helpers: classes and
+    public functions (library code)."""
+    body = (MODULES[module][1] if tree is None else tree).body
+    return [n.name for n in body if isinstance(n, ast.ClassDef)
+            or (isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)
+                and n.name != "register" and not n.name.startswith("_"))]
+
+
+def test_every_command_module_is_thin_and_registered():
+    from nsmc.cli import COMMANDS
+
+    commands = sorted(m for m in MODULES if m.startswith("nsmc.cli.")
+                      and m not in COMMAND_HELPERS)
+    assert sorted(COMMANDS) == commands
+    for m in commands:
+        assert "register" in {n.name for n in MODULES[m][1].body
+                              if isinstance(n, ast.FunctionDef)}, m
+        assert not _thick(m), (m, _thick(m))
+
+
+def test_the_thin_check_sees_library_code_in_a_command():
+    """The suite's ``mode_from_args`` and the any-arm ``standard_main`` were public
+    functions of the command's module; a class (a study's data) is library code too."""
+    tree = ast.parse("def register(sub): ...\ndef standard_main(args): ...\n"
+                     "class Mode: ...\ndef _main(args): ...\n")
+    assert _thick("nsmc.cli.suite", tree) == ["standard_main", "Mode"]
+
+
 def test_the_analysis_sees_the_imports():
     """The checks above read real imports (guard against an empty graph)."""
     assert "nsmc.controllers.registry" in _deps("nsmc.controllers.nsmc")
     assert "nsmc.scenario.document" in _deps("nsmc.studies.paper.preset")
+    assert "nsmc.scenario" in _deps("nsmc.deploy.serve")
+    assert "nsmc.studies.suite.run" in _deps("nsmc.envs.tracking")
     assert ("nsmc.controllers.registry", "register_controller") in _imports(
         "nsmc.controllers.pd")

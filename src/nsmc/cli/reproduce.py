@@ -26,7 +26,7 @@ from ..studies.paper.reproduce import DEFAULT_OUT, reproduce
 from .format import HelpFormatter
 
 
-def parse_controllers(value: str | None) -> list[str]:
+def _parse_controllers(value: str | None) -> list[str]:
     """Controller names from ``a,b,...`` (None: the paper's set and the baselines),
     validated, order kept."""
     if value is None:
@@ -39,7 +39,7 @@ def parse_controllers(value: str | None) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def scenario_from_args(args: argparse.Namespace) -> PaperScenario:
+def _scenario_from_args(args: argparse.Namespace) -> PaperScenario:
     """Validate the options and build the scenario (ConfigError naming the option)."""
     duration = args.duration
     if duration is None:
@@ -57,8 +57,8 @@ def scenario_from_args(args: argparse.Namespace) -> PaperScenario:
 
 
 def _run(args: argparse.Namespace) -> int:
-    controllers = parse_controllers(args.controllers)
-    scenario = scenario_from_args(args)
+    controllers = _parse_controllers(args.controllers)
+    scenario = _scenario_from_args(args)
     out = output_folder(args.out)
     # the runs' size is refused before the note on compiling, so bad input stays one line
     run_samples(scenario.duration, scenario.options(), 2)

@@ -60,7 +60,7 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_main)
 
 
-def mode_from_args(args: argparse.Namespace) -> Mode:
+def _mode(args: argparse.Namespace) -> Mode:
     mode = QUICK if args.quick else FULL
     if args.seeds is not None:
         if isinstance(args.seeds, bool) or args.seeds < 1:
@@ -76,7 +76,7 @@ def _main(args: argparse.Namespace) -> int:
     check_effort_budget(args.effort_budget)
     scenarios = parse_names(args.scenarios, list(suite_conditions()), "--scenarios")
     controllers = parse_names(args.controllers, list(presets()), "--controllers")
-    mode = mode_from_args(args)
+    mode = _mode(args)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "an integer >= 1")
     doc = run_suite(args.out, arms=arms, scenarios=scenarios, controllers=controllers,
