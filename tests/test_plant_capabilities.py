@@ -199,7 +199,8 @@ def test_unnamed_mujoco_joints_get_generic_names():
 
 # --- the analytic arm: variants equal what the configs built by hand --------------------
 def _hand_built_changed(arm, payload, fscale):
-    """experiments/config.py's former construction of the changed analytic arm."""
+    """The config reader's (nsmc/scenario/config.py) former construction of the changed
+    analytic arm."""
     pr = arm.params
     new = TwoLinkArm(pr.with_payload(payload) if payload else pr)
     if fscale != 1.0:
