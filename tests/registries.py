@@ -59,8 +59,9 @@ def registries() -> list[Registry]:
     from nsmc import figures, metrics
     from nsmc.controllers import registry as ctl
     from nsmc.deploy import c_ports
-    from nsmc.experiments import config, suite_scenarios
     from nsmc.reference import numpy_loop
+    from nsmc.scenario import config
+    from nsmc.studies.suite import conditions
 
     arms = importlib.import_module("nsmc.plants.arms")  # (nsmc.plants.arms is also a function)
 
@@ -74,8 +75,8 @@ def registries() -> list[Registry]:
         ctl._PRESETS[name] = p
 
     def add_scenario(name: str, s: Any) -> None:
-        suite_scenarios.register_suite_scenario(name, s.description, s.apply,
-                                                model_only=s.model_only)
+        conditions.register_suite_condition(name, s.description, s.apply,
+                                            model_only=s.model_only)
 
     return [
         Registry("controller", ctl.controller_specs, add_controller, ctl.unregister_controller,
@@ -86,8 +87,8 @@ def registries() -> list[Registry]:
         _dict_registry("figure", figures.FIGURES),
         _dict_registry("numpy reference", numpy_loop.REFERENCES),
         Registry("arm", arms.arms, lambda name, a: arms.register_arm(a), arms.unregister_arm),
-        Registry("suite scenario", suite_scenarios.suite_scenarios, add_scenario,
-                 suite_scenarios.unregister_suite_scenario),
+        Registry("suite condition", conditions.suite_conditions, add_scenario,
+                 conditions.unregister_suite_condition),
         _dict_registry("C port", c_ports.C_PORTS),
     ]
 

@@ -16,9 +16,10 @@ import pytest
 
 from nsmc.controllers import NSMC, build_controller, presets
 from nsmc.errors import ConfigError
-from nsmc.experiments import open_points, suite
-from nsmc.experiments.paper import QUICK_DURATION, PaperScenario
 from nsmc.plants import TwoLinkArm
+from nsmc.studies.paper import open_points
+from nsmc.studies.paper.preset import QUICK_DURATION, PaperScenario
+from nsmc.studies.suite import run as suite
 from nsmc.trajectories import paper_reference
 
 PAPER = PaperScenario(duration=QUICK_DURATION)

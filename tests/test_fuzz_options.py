@@ -33,8 +33,8 @@ from nsmc.controllers import NSMC, presets
 from nsmc.controllers.hyperparameters import Matrix, NominalModel, Real
 from nsmc.controllers.registry import build_controller, controller_specs
 from nsmc.errors import ConfigError
-from nsmc.experiments.config import load_config
 from nsmc.plants import TwoLinkArm, TwoLinkArmParams
+from nsmc.scenario.config import load_config
 from nsmc.sim import SimOptions, simulate
 from nsmc.trajectories import paper_reference
 

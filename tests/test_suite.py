@@ -21,7 +21,15 @@ import numpy as np
 import pytest
 
 from nsmc.cli import main
-from nsmc.experiments.suite import (
+from nsmc.metrics import MetricContext, evaluate
+from nsmc.sim import SimulationResult
+from nsmc.studies.suite.conditions import (
+    MultiSineDisturbance,
+    StepDisturbance,
+    initial_error,
+    suite_condition,
+)
+from nsmc.studies.suite.run import (
     COLUMNS,
     Mode,
     arm_context,
@@ -29,14 +37,6 @@ from nsmc.experiments.suite import (
     run_done,
     run_suite,
 )
-from nsmc.experiments.suite_scenarios import (
-    MultiSineDisturbance,
-    StepDisturbance,
-    initial_error,
-    suite_scenario,
-)
-from nsmc.metrics import MetricContext, evaluate
-from nsmc.sim import SimulationResult
 
 pytest.importorskip("dask")
 pytest.importorskip("pinocchio")
@@ -123,7 +123,7 @@ def test_a_recorded_config_resimulated_gives_the_saved_run(small):
     plant, ref = a.make_plant(), a.make_reference()
     opts = {k: v for k, v in cfg["options"].items()
             if k not in ("disturbance", "change_time", "change_plant")}
-    setup = suite_scenario(cfg["scenario"]).apply(arm_context(cfg["arm"], TINY))
+    setup = suite_condition(cfg["scenario"]).apply(arm_context(cfg["arm"], TINY))
     c = build_controller(cfg["controller"], plant, opts["Ts"], reference=ref)
     again = simulate(plant, c, ref, cfg["duration"], initial_error=cfg["initial_error"],
                      seed=cfg["seed"], options=SimOptions(
@@ -316,7 +316,7 @@ def test_columns_are_registered_metrics():
 
 
 def test_the_docs_block_takes_the_leaderboard_verbatim(small):
-    from nsmc.experiments.suite_report import BEGIN, END, insert_leaderboard
+    from nsmc.studies.suite.report import BEGIN, END, insert_leaderboard
 
     out, _ = small
     board = (out / "leaderboard.md").read_text()
@@ -377,7 +377,7 @@ def test_temp_files_a_killed_suite_left_are_removed_on_resume(tmp_path):
 
 def test_a_second_suite_into_a_running_ones_folder_is_refused(tmp_path):
     from nsmc.errors import ConfigError
-    from nsmc.experiments.sweep import folder_lock
+    from nsmc.experiments.parallel import folder_lock
 
     out = tmp_path / "o"
     out.mkdir()
@@ -390,9 +390,9 @@ def test_a_second_suite_into_a_running_ones_folder_is_refused(tmp_path):
 
 def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys,
                                                                  monkeypatch):
-    from nsmc.experiments import sweep
+    from nsmc.experiments import parallel
 
-    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT", 1.0)
+    monkeypatch.setattr(parallel, "SCHEDULER_TIMEOUT", 1.0)
     out = tmp_path / "o"
     code = main(["suite", "--arms", "slotine_li", "--scenarios", "nominal", "--controllers",
                  "pd", "--scheduler", "tcp://127.0.0.1:9", "--no-progress", "--out", str(out)])
@@ -403,7 +403,7 @@ def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsy
 
 def test_noise_levant_sizes_one_bound_per_joint_and_a_suite_without_nominal_draws(tmp_path):
     ctx = arm_context("slotine_li", TINY)
-    L = suite_scenario("noise_levant").apply(ctx).options["levant_lipschitz"]
+    L = suite_condition("noise_levant").apply(ctx).options["levant_lipschitz"]
     q0 = ctx.reference.evaluate(np.zeros(1))[0][0]
     rows = np.abs(np.linalg.inv(ctx.plant.mass_matrix(q0))) @ np.asarray(ctx.plant.tau_max)
     np.testing.assert_allclose(L, rows, rtol=1e-3)  # 4 significant digits are recorded

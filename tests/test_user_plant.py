@@ -113,7 +113,7 @@ def test_nsmc_export_c_sizes_from_the_users_plant(user_dir):
 
 
 PLUGIN = '''
-from nsmc.experiments.config import no_extra_keys, register_plant_kind
+from nsmc.scenario.config import no_extra_keys, register_plant_kind
 from vertical_arm_for_plugin import VerticalArm
 
 @register_plant_kind("my_vertical_arm")

@@ -4,7 +4,7 @@ combination of the open points' readings and the NN1 stabilisers, on Dask.
 Each point is ``NSMC.recommended(arm, reference)`` on the paper scenario with some
 hyperparameters changed (a grid over :data:`GRID`), run nominal and with the mid-run
 payload beside its exact twin and the sign-switching SMC; the claims are measured by
-the paper preset's own :func:`nsmc.experiments.paper.evaluate_claims`, thresholds
+the paper preset's own :func:`nsmc.studies.paper.preset.evaluate_claims`, thresholds
 unchanged. The question it answers: does any reading make C5 and C6 hold together with
 C2 and C4?
 
@@ -16,27 +16,23 @@ interrupted study resumes, and a lock keeps two studies out of one folder.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import itertools
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..cli_format import HelpFormatter
-from ..controllers import NSMC, Controller
-from ..errors import ConfigError
-from ..io import atomic_write_text, finished_json, output_folder, write_json
-from .paper import PaperScenario, controller_metrics, evaluate_claims
-from .sweep import (
-    add_scheduler_arguments,
+from ...controllers import NSMC, Controller
+from ...errors import ConfigError
+from ...experiments.parallel import (
     check_scheduler,
     compute_tasks,
-    recommended_rule,
     study_points,
 )
+from ...io import atomic_write_text, finished_json, output_folder, write_json
+from ..rule import recommended_rule
+from .preset import PaperScenario, controller_metrics, evaluate_claims
 
 #: the readings and stabilisers crossed, each a hyperparameter of NSMC and its values
 GRID: dict[str, tuple[Any, ...]] = {
@@ -172,25 +168,3 @@ def _pair(v: Any) -> str:
     if not v:
         return "-"
     return " / ".join("-" if x is None else f"{x:.3g}" for x in v)
-
-
-def register(sub: Any) -> None:
-    p = sub.add_parser("claims-study", help="the paper's claims for the recommended NSMC "
-                       "over every reading and stabiliser, on Dask", description=__doc__,
-                       formatter_class=HelpFormatter)
-    p.add_argument("--out", metavar="DIR", default="results/claims_study",
-                   help="output folder (default %(default)s)")
-    p.add_argument("--duration", metavar="S", type=float, default=40.0,
-                   help="simulated seconds per run (default %(default)s)")
-    add_scheduler_arguments(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    res = run_study(args.out, duration=args.duration, scheduler=args.scheduler,
-                    workers=args.workers, progress=not args.no_progress)
-    print(to_markdown(res))
-    print(f"nsmc claims-study: {res['n_run_now']} of {res['n_points']} points run now; "
-          f"wrote {Path(args.out) / 'claims_study.md'}", file=sys.stderr)
-    return 0

@@ -1,26 +1,18 @@
-"""``nsmc reproduce``: run the paper's experiment for every controller and report.
-
-Writes into the output folder (atomically, file by file): ``metrics.json``,
-``metrics.csv``, ``report.md``, the figures (PNG, named after the paper's) and the runs
-``runs/<name>.npz`` / ``runs/<name>_payload.npz`` (loadable with
-:meth:`nsmc.sim.SimulationResult.load`).
-"""
+"""``nsmc reproduce``: the paper's experiment for every controller
+(:mod:`nsmc.studies.paper.reproduce`)."""
 
 from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
-from ..cli_format import HelpFormatter
 from ..errors import ConfigError
+from ..experiments.cold_start import say_if_compiling
 from ..io import output_folder
 from ..sim.precompile import precompile
 from ..sim.simulator import run_samples
-from .cold_start import say_if_compiling
-from .paper import (
+from ..studies.paper.preset import (
     CONTROLLERS,
     DEFAULT_CONTROLLERS,
     DEFAULT_DURATION,
@@ -30,41 +22,11 @@ from .paper import (
     bottom_line,
     controller_names,
 )
-from .pipeline import run_experiment
-
-DEFAULT_OUT = Path("results") / "paper"
-
-
-def reproduce(out_dir: str | Path, scenario: PaperScenario,
-              controllers: Sequence[str] = DEFAULT_CONTROLLERS, *, progress: bool = True
-              ) -> dict[str, Any]:
-    """Run ``scenario`` for ``controllers``, write every output into ``out_dir``.
-
-    Parameters
-    ----------
-    out_dir : path
-        Output folder (created if missing).
-    scenario : PaperScenario
-        The experiment.
-    controllers : sequence of str
-        Names from :data:`nsmc.experiments.paper.DEFAULT_CONTROLLERS` (the paper's
-        comparison set and the literature baselines) or any registered preset;
-        those in ``ROBUSTNESS_CONTROLLERS`` are also run with the mid-run payload.
-    progress : bool
-        Show a progress bar on stderr.
-
-    Returns
-    -------
-    dict
-        The metrics document (as written to ``metrics.json``), with ``"files"``: the
-        paths written, and ``"wall_time_s"``.
-    """
-    return run_experiment(scenario.scenarios(controllers), out_dir,
-                          scenario.experiment(controllers), progress=progress)
+from ..studies.paper.reproduce import DEFAULT_OUT, reproduce
+from .format import HelpFormatter
 
 
-# --- command line ------------------------------------------------------------------------
-def parse_controllers(value: str | None) -> list[str]:
+def _parse_controllers(value: str | None) -> list[str]:
     """Controller names from ``a,b,...`` (None: the paper's set and the baselines),
     validated, order kept."""
     if value is None:
@@ -77,7 +39,7 @@ def parse_controllers(value: str | None) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def scenario_from_args(args: argparse.Namespace) -> PaperScenario:
+def _scenario_from_args(args: argparse.Namespace) -> PaperScenario:
     """Validate the options and build the scenario (ConfigError naming the option)."""
     duration = args.duration
     if duration is None:
@@ -95,8 +57,8 @@ def scenario_from_args(args: argparse.Namespace) -> PaperScenario:
 
 
 def _run(args: argparse.Namespace) -> int:
-    controllers = parse_controllers(args.controllers)
-    scenario = scenario_from_args(args)
+    controllers = _parse_controllers(args.controllers)
+    scenario = _scenario_from_args(args)
     out = output_folder(args.out)
     # the runs' size is refused before the note on compiling, so bad input stays one line
     run_samples(scenario.duration, scenario.options(), 2)

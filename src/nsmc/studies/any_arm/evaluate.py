@@ -45,13 +45,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics as mt
-from ..controllers import NSMC
-from ..errors import ConfigError
-from ..io import atomic_write_text
-from ..plants.arms import ArmPreset, arm, arms, feasibility
-from ..report import num
-from ..sim import SimOptions, simulate
+from ... import metrics as mt
+from ...controllers import NSMC
+from ...errors import ConfigError
+from ...io import atomic_write_text
+from ...plants.arms import ArmPreset, arm, arms, feasibility
+from ...report import num
+from ...scenario.arm import config_arm
+from ...sim import SimOptions, simulate
 
 TARGETS = {"final_vs_twin": 0.2, "worst_vs_final": 3.0, "saturation": 0.01,
            "chattering_vs_twin": 2.0}
@@ -85,7 +86,7 @@ def arm_identification(preset: ArmPreset, source: str, options: SimOptions | Non
         raise ConfigError("--identify", source, f"one of {IDENTIFY}")
     if source == "none":
         return None
-    from ..identify import from_model, identify
+    from ...identify import from_model, identify
 
     plant, ref = preset.make_plant(), preset.make_reference()
     opts = options if options is not None else _options(preset)
@@ -251,7 +252,7 @@ def arm_characteristics(preset: ArmPreset, controller: NSMC) -> dict[str, Any]:
     - ``reference_rate``: max |q_d''| / max |q_d'| per joint (rad/s; a sinusoid's
       angular frequency).
     """
-    from ..trajectories import reference_bounds
+    from ...trajectories import reference_bounds
 
     plant, ref = preset.make_plant(), preset.make_reference()
     m = int(plant.n_joints)
@@ -394,39 +395,9 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def config_arm(path: str | Path) -> tuple[ArmPreset, SimOptions]:
-    """An arm from a config file, and the options to simulate it under.
-
-    The arm: its plant (a new one each call), its reference (periodic: the cycles are
-    its periods), sim.Ts and sim.substeps. The options: its [sim] section (sensors,
-    delay, saturation) without the disturbance and plant change, which would move the
-    cycles' figures. Its controller, run and other sections are not used."""
-    from dataclasses import replace
-
-    from .config import load_config
-
-    sc = load_config(path)
-    period = getattr(sc.reference, "period", None)
-    if not (isinstance(period, int | float) and math.isfinite(period) and period > 0):
-        raise ConfigError("reference", sc.config.get("reference"),
-                          "a periodic reference (its cycles are what any-arm measures)")
-    preset = ArmPreset(name=Path(path).stem, title=f"config {path}",
-                       source=f"config {path}", Ts=float(sc.options.Ts),
-                       period=float(period), substeps=int(sc.options.substeps),
-                       make_plant=lambda: load_config(path).plant,
-                       make_reference=lambda: sc.reference)  # references are immutable
-    return preset, replace(sc.options, disturbance=None, change_time=None,
-                           change_plant=None)
-
-
-def preset_from_config(path: str | Path) -> ArmPreset:
-    """The arm of :func:`config_arm` alone."""
-    return config_arm(path)[0]
-
-
 def standard_main(args: argparse.Namespace) -> int:
     """nsmc any-arm over standard and config arms (the flags checked by
-    nsmc.experiments.any_arm_command)."""
+    nsmc.cli.any_arm)."""
     for flag, value, default in (("--seed", args.seed, 0), ("--jobs", args.jobs, 1),
                                  ("--baselines", args.baselines, False)):
         if value != default:
@@ -486,10 +457,3 @@ def standard_main(args: argparse.Namespace) -> int:
     print(text)
     print(f"nsmc any-arm: wrote {out / 'any_arm.md'}", file=sys.stderr)
     return 0
-
-
-def add_arm_arguments(p: argparse.ArgumentParser) -> None:
-    """--arms and --cycles, as nsmc any-arm and nsmc any-arm-study read them."""
-    p.add_argument("--arms", default=None, help="comma-separated arm names (default: all)")
-    p.add_argument("--cycles", type=int, default=10, help="reference cycles per run "
-                   "(default %(default)s)")
