@@ -39,6 +39,7 @@ import hashlib
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -111,7 +112,16 @@ def reproduce(work: Path, out: dict[str, str]) -> None:
 
 
 def examples(work: Path, out: dict[str, str]) -> None:
-    for cfg in sorted((ROOT / "examples").glob("*.toml")):
+    # a copy, with the files a config's header says to write first (the FR3 model)
+    src = work / "examples_src"
+    if RUN["commands"]:
+        shutil.copytree(ROOT / "examples", src, dirs_exist_ok=True)
+        if not (src / "fr3_sim.xml").exists():
+            subprocess.run([sys.executable, "-m", "nsmc.cli", "franka-model", "--out",
+                            str(src / "fr3_sim.xml")], check=True, stdout=subprocess.DEVNULL)
+    else:
+        src = ROOT / "examples"
+    for cfg in sorted(src.glob("*.toml")):
         d = work / "examples" / cfg.stem
         if "sweep" in tomllib.loads(cfg.read_text()):
             _nsmc("sweep", str(cfg), "--out", str(d), "--scheduler", "synchronous")

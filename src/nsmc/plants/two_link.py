@@ -771,6 +771,21 @@ class TwoLinkArm(PlantBase):
         arm_rk4_step(self.p, x, np.asarray(tau, float), h)
         return x[:2], x[2:]
 
+    def two_link_parameters(self) -> FloatArray | None:
+        """The parameter vector the compiled arm loop integrates (the capability by
+        which :func:`~nsmc.sim.simulate` runs this plant compiled), or None for a
+        subclass that redefines the dynamics those parameters describe."""
+        cls = type(self)
+        if any(getattr(cls, name) is not getattr(TwoLinkArm, name)
+               for name in _ARM_DYNAMICS):
+            return None
+        return self.p
+
+
+# what the compiled loop computes from the parameter vector in place of these methods
+_ARM_DYNAMICS = ("advance", "mass_matrix", "mass_matrix_into", "bias", "bias_into",
+                 "forward_dynamics", "friction")
+
 
 def _is_real(x: object) -> bool:
     """A real number (int or float, not bool): what a factor or a mass may be."""

@@ -19,6 +19,7 @@ is bit-identical to the uninterrupted run.
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import prange
@@ -39,6 +40,81 @@ def loop_ref(spec) -> KernelRef:  # type: ignore[no-untyped-def]
     if ref is None or ref.fn is not spec.kernel:
         ref = _REFS[spec.kind] = KernelRef(spec.kind, spec.kernel, files=ARM_KERNEL_SOURCES)
     return ref
+
+
+class LoopPlant(NamedTuple):
+    """The plant's arrays for a compiled loop: its dynamics (the analytic arm's
+    parameter vector, or a rigid-body tree's (topo, body, glob)) before and from sample
+    ``k_change`` on, with the torque limits (N m) of each."""
+    model: Any
+    model_after: Any
+    tau_max: Any
+    tau_max_after: Any
+    k_change: int
+
+
+class LoopControl(NamedTuple):
+    """The controller: its compiled hyperparameters and learned state, and the nominal
+    model's arrays (read when ``needs_model``)."""
+    params: Any
+    state: Any
+    nominal: Any
+    needs_model: bool
+
+
+class LoopSignals(NamedTuple):
+    """What the run is driven by: sample times t (N,), the reference q_d, q_d', q_d''
+    (N, m), the disturbance at every substep (N or 1, substeps or 1, m) and the sensor
+    noise (N or 1, 2m), each with whether it is present."""
+    t: Any
+    qd: Any
+    dqd: Any
+    ddqd: Any
+    dist: Any
+    use_dist: bool
+    noise: Any
+    use_noise: bool
+
+
+class LoopOptions(NamedTuple):
+    """The loop's settings from :class:`~nsmc.sim.SimOptions`, as the kernels read
+    them."""
+    Ts: float
+    substeps: int
+    delay: bool
+    quant: float
+    vel_mode: int
+    lev_L: Any
+    saturate: bool
+    max_q: float
+    max_dq: float
+
+
+class LoopMemory(NamedTuple):
+    """The state x = [q, q'] (2m,), the index k0 of the first sample since the run
+    began and the loop's memories mem (4m,) = [delayed command, previous measured
+    position, velocity estimator state (2m)], all advanced in place (so a continued
+    run is bit-identical to an uninterrupted one)."""
+    x: Any
+    k0: int
+    mem: Any
+
+
+class LoopRecords(NamedTuple):
+    """Where the run is written: with ``record`` sample k goes to row k of q, dq, u,
+    u_cmd, q_meas, dq_meas (N, m) and diag (N, n_diag); without, only row 0 is used
+    (the last sample) and stat (m + 1,) accumulates sum over k >= k_stat of (q_d - q)^2
+    per joint, then the sample count."""
+    record: bool
+    k_stat: int
+    q: Any
+    dq: Any
+    u: Any
+    u_cmd: Any
+    q_meas: Any
+    dq_meas: Any
+    diag: Any
+    stat: Any
 
 
 STATUS_OK = 0
@@ -140,25 +216,22 @@ def record_sample(k, x, applied, tau_cmd, qm, dqm, diag, out_q, out_dq, out_u, o
 
 
 @kernel
-def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, needs_model, ts,
-                    qd, dqd, ddqd, dist, use_dist, noise, use_noise, Ts, substeps, delay,
-                    quant, vel_mode, lev_L, saturate, max_q, max_dq, x, k0, mem, record,
-                    k_stat, out_q, out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag,
-                    out_stat):
-    """Run N = qd.shape[0] samples of the arm under the controller step ``ref`` with
-    compiled hyperparameters cp and learned state cs.
-
-    ts (N,) are the sample times (the same array the Python loop uses). x (4,) is the
-    initial state and is advanced in place; pp, tau_max1 (pp2, tau_max2 from sample
-    k_change on) the plant's parameters and torque limits. k0 is the index of the
-    first sample since the run began and mem (4m,) = [delayed command, previous measured
-    position, velocity estimator state (2m)] the loop's memories, updated in place (for
-    exact continuation). With
-    record = 1 sample k is written to row k of the out_* arrays; with record = 0 only
-    row 0 is used (the last sample) and out_stat accumulates sum_k>=k_stat (q_d - q)^2
-    per joint followed by the sample count. Returns (status, number of samples run).
-    """
+def arm_closed_loop(ref, plant, control, signals, options, memory, records):
+    """Run N = signals.qd.shape[0] samples of the analytic arm under the controller step
+    ``ref`` (a :class:`~nsmc.compiled.KernelRef`, passed on its own: inside a tuple
+    numba would call it through a function pointer). The other arguments are the
+    groups :class:`LoopPlant` (here the arm's parameter vectors), :class:`LoopControl`,
+    :class:`LoopSignals`, :class:`LoopOptions`, :class:`LoopMemory` and
+    :class:`LoopRecords`, as plain tuples in that order. The state and the memories are
+    advanced in place. Returns (status, number of samples run)."""
     m = 2
+    p_now, p_after, tau_max_now, tau_max_after, k_change = plant
+    cp, cs, p_nominal, needs_model = control
+    ts, qd, dqd, ddqd, dist, use_dist, noise, use_noise = signals
+    Ts, substeps, delay, quant, vel_mode, lev_L, saturate, max_q, max_dq = options
+    x, k0, mem = memory
+    (record, k_stat, out_q, out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag,
+     out_stat) = records
     N = qd.shape[0]
     tau_cmd = np.zeros(m)
     applied = np.zeros(m)
@@ -177,19 +250,19 @@ def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, need
     h = np.zeros(m)
     diag = np.zeros(out_diag.shape[-1])
     h_sub = Ts / substeps
-    p = pp
-    tau_max = tau_max1
+    p = p_now
+    tau_max = tau_max_now
     status = STATUS_OK
     k_run = 0
     for k in range(N):
         if k == k_change:
-            p = pp2
-            tau_max = tau_max2
+            p = p_after
+            tau_max = tau_max_after
         sense(k0 + k, x, m, quant, vel_mode, Ts, noise[k if use_noise else 0], use_noise,
               qm_prev, qm, dqm, lev_L, est)
         if needs_model:
-            arm_mass_matrix(pn, qm, M)
-            arm_bias(pn, qm, dqm, h)
+            arm_mass_matrix(p_nominal, qm, M)
+            arm_bias(p_nominal, qm, dqm, h)
         ref(cp, cs, ts[k], qm, dqm, qd[k], dqd[k], ddqd[k], M, h, tau_cmd, diag)
         actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied)
         bad = record_sample(k if record else 0, x, applied, tau_cmd, qm, dqm, diag, out_q,
@@ -223,24 +296,22 @@ def arm_closed_loop(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn, need
 
 
 @kernel(parallel=True)
-def arm_closed_loop_batch(pp, pp2, tau_max1, tau_max2, k_change, ref, cp, cs, pn,
-                          needs_model, ts, qd, dqd, ddqd, dist, use_dist, noise, use_noise,
-                          Ts, substeps, delay, quant, vel_mode, lev_L, saturate, max_q,
-                          max_dq, x, k0, mem, record, k_stat, out_q, out_dq, out_u, out_ucmd,
-                          out_qm, out_dqm, out_diag, out_stat, out_status, out_nrun):
-    """The single-run loop over a leading batch axis (prange over runs).
-
-    Per-run arrays carry a leading axis B: pp, pp2, tau_max1, tau_max2, cp, cs, pn, x,
-    mem, dist, noise and the outputs; the reference (qd, dqd, ddqd), timing and sensor
-    options are shared.
-    """
-    B = x.shape[0]
-    for b in prange(B):
+def arm_closed_loop_batch(ref, plant, control, signals, options, memory, records,
+                          out_status, out_nrun):
+    """:func:`arm_closed_loop` over a leading batch axis B (prange over runs): every
+    array of the groups but the sample times, the reference and ``options.lev_L``
+    carries it."""
+    pp, pp2, tau1, tau2, k_change = plant
+    cp, cs, pn, needs_model = control
+    ts, qd, dqd, ddqd, dist, use_dist, noise, use_noise = signals
+    x, k0, mem = memory
+    record, k_stat, oq, odq, ou, oucmd, oqm, odqm, odiag, ostat = records
+    for b in prange(x.shape[0]):
         st, nr = arm_closed_loop(
-            pp[b], pp2[b], tau_max1[b], tau_max2[b], k_change, ref, cp[b], cs[b], pn[b],
-            needs_model, ts, qd, dqd, ddqd, dist[b], use_dist, noise[b], use_noise, Ts,
-            substeps, delay, quant, vel_mode, lev_L, saturate, max_q, max_dq, x[b], k0, mem[b],
-            record, k_stat, out_q[b], out_dq[b], out_u[b], out_ucmd[b], out_qm[b],
-            out_dqm[b], out_diag[b], out_stat[b])
+            ref, (pp[b], pp2[b], tau1[b], tau2[b], k_change), (cp[b], cs[b], pn[b], needs_model),
+            (ts, qd, dqd, ddqd, dist[b], use_dist, noise[b], use_noise), options,
+            (x[b], k0, mem[b]),
+            (record, k_stat, oq[b], odq[b], ou[b], oucmd[b], oqm[b], odqm[b], odiag[b],
+             ostat[b]))
         out_status[b] = st
         out_nrun[b] = nr

@@ -36,22 +36,18 @@ WORKERS_ENV = "NSMC_COMPILE_WORKERS"
 
 
 def loops_needed(plant: Any, controller: Any) -> list[tuple[Any, str]]:
-    """(kernel, marker) pairs a run of ``controller`` on ``plant`` compiles: the arm's
-    closed loop specialised for the controller's step on the two-link arm, the
-    rigid-body loop so specialised on a plant that offers ``rigid_body_model()``, else
-    the step itself (nothing for a controller with no registered kernel)."""
-    from ..plants.rigid_body import rigid_body_model
-    from ..plants.two_link import TwoLinkArm
-    from .loop import arm_closed_loop, loop_ref
-    from .rigid_loop import rigid_closed_loop, rigid_loop_ref
+    """(kernel, marker) pairs a run of ``controller`` on ``plant`` compiles: the
+    compiled loop that runs it (:mod:`nsmc.sim.engines`) specialised for the
+    controller's step, else the step itself (nothing for a controller with no
+    registered kernel)."""
+    from .engines import compiled_models
 
     spec = spec_of(type(controller))
     if spec is None:
         return []
-    if type(plant) is TwoLinkArm:
-        return [(arm_closed_loop, loop_ref(spec).key)]
-    if rigid_body_model(plant) is not None:
-        return [(rigid_closed_loop, rigid_loop_ref(spec).key)]
+    models = compiled_models(plant, controller)
+    if models is not None:
+        return [(models.loop.single, models.loop.step_ref(spec).key)]
     return [(spec.kernel, "")]
 
 

@@ -43,18 +43,20 @@ def rigid_loop_ref(spec) -> KernelRef:  # type: ignore[no-untyped-def]
 
 
 @kernel
-def rigid_closed_loop(topo, body, glob, topo2, body2, glob2, tau_max1, tau_max2, k_change,
-                      ref, cp, cs, ntopo, nbody, nglob, needs_model, ts, qd, dqd, ddqd, dist,
-                      use_dist, noise, use_noise, Ts, substeps, delay, quant, vel_mode, lev_L,
-                      saturate, max_q, max_dq, x, k0, mem, record, k_stat, out_q, out_dq,
-                      out_u, out_ucmd, out_qm, out_dqm, out_diag, out_stat):
-    """Run N = qd.shape[0] samples of the tree (topo, body, glob; from sample k_change
-    on topo2, body2, glob2 and tau_max2) under the controller step ``ref`` (compiled
-    hyperparameters cp, learned state cs); with needs_model the step gets M and h of
-    the nominal tree (ntopo, nbody, nglob) at the measured state. The other arguments
-    and the outputs are those of :func:`nsmc.sim.loop.arm_closed_loop`, with m joints.
-    Returns (status, number of samples run).
-    """
+def rigid_closed_loop(ref, plant, control, signals, options, memory, records):
+    """Run N = signals.qd.shape[0] samples of the tree under the controller step
+    ``ref``; the groups are those of :func:`nsmc.sim.loop.arm_closed_loop` with
+    m joints, a tree's (topo, body, glob) for the plant's models and the nominal model
+    (the step gets the nominal's M and h at the measured state when
+    ``needs_model``). Returns (status, number of samples run)."""
+    model_now, model_after, tau_max_now, tau_max_after, k_change = plant
+    cp, cs, nominal, needs_model = control
+    ntopo, nbody, nglob = nominal
+    ts, qd, dqd, ddqd, dist, use_dist, noise, use_noise = signals
+    Ts, substeps, delay, quant, vel_mode, lev_L, saturate, max_q, max_dq = options
+    x, k0, mem = memory
+    (record, k_stat, out_q, out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag,
+     out_stat) = records
     m = qd.shape[1]
     N = qd.shape[0]
     tau_cmd = np.zeros(m)
@@ -76,18 +78,14 @@ def rigid_closed_loop(topo, body, glob, topo2, body2, glob2, tau_max1, tau_max2,
     ws = rb_workspace(m)
     rk = np.zeros((11, m))
     h_sub = Ts / substeps
-    tp = topo
-    bd = body
-    gl = glob
-    tau_max = tau_max1
+    tp, bd, gl = model_now
+    tau_max = tau_max_now
     status = STATUS_OK
     k_run = 0
     for k in range(N):
         if k == k_change:
-            tp = topo2
-            bd = body2
-            gl = glob2
-            tau_max = tau_max2
+            tp, bd, gl = model_after
+            tau_max = tau_max_after
         sense(k0 + k, x, m, quant, vel_mode, Ts, noise[k if use_noise else 0], use_noise,
               qm_prev, qm, dqm, lev_L, est)
         if needs_model:
@@ -126,24 +124,23 @@ def rigid_closed_loop(topo, body, glob, topo2, body2, glob2, tau_max1, tau_max2,
 
 
 @kernel(parallel=True)
-def rigid_closed_loop_batch(topo, body, glob, topo2, body2, glob2, tau_max1, tau_max2,
-                            k_change, ref, cp, cs, ntopo, nbody, nglob, needs_model, ts, qd,
-                            dqd, ddqd, dist, use_dist, noise, use_noise, Ts, substeps, delay,
-                            quant, vel_mode, lev_L, saturate, max_q, max_dq, x, k0, mem,
-                            record, k_stat, out_q, out_dq, out_u, out_ucmd, out_qm, out_dqm,
-                            out_diag, out_stat, out_status, out_nrun):
-    """The single-run loop over a leading batch axis (prange over runs): every plant,
-    post-change plant and nominal array, the controllers' cp and cs, x, mem, dist,
-    noise and the outputs carry a leading axis B; the reference and options are
-    shared."""
-    B = x.shape[0]
-    for b in prange(B):
+def rigid_closed_loop_batch(ref, plant, control, signals, options, memory, records,
+                            out_status, out_nrun):
+    """:func:`rigid_closed_loop` over a leading batch axis B (prange over runs): every
+    array of the groups but the sample times, the reference and ``options.lev_L``
+    carries it (each tree array of the plant and nominal models too)."""
+    (topo, body, glob), (topo2, body2, glob2), tau1, tau2, k_change = plant
+    cp, cs, (ntopo, nbody, nglob), needs_model = control
+    ts, qd, dqd, ddqd, dist, use_dist, noise, use_noise = signals
+    x, k0, mem = memory
+    record, k_stat, oq, odq, ou, oucmd, oqm, odqm, odiag, ostat = records
+    for b in prange(x.shape[0]):
         st, nr = rigid_closed_loop(
-            topo[b], body[b], glob[b], topo2[b], body2[b], glob2[b], tau_max1[b],
-            tau_max2[b], k_change, ref, cp[b], cs[b], ntopo[b], nbody[b], nglob[b],
-            needs_model, ts, qd, dqd, ddqd, dist[b], use_dist, noise[b], use_noise, Ts,
-            substeps, delay, quant, vel_mode, lev_L, saturate, max_q, max_dq, x[b], k0,
-            mem[b], record, k_stat, out_q[b], out_dq[b], out_u[b], out_ucmd[b], out_qm[b],
-            out_dqm[b], out_diag[b], out_stat[b])
+            ref, ((topo[b], body[b], glob[b]), (topo2[b], body2[b], glob2[b]), tau1[b], tau2[b],
+             k_change), (cp[b], cs[b], (ntopo[b], nbody[b], nglob[b]), needs_model),
+            (ts, qd, dqd, ddqd, dist[b], use_dist, noise[b], use_noise), options,
+            (x[b], k0, mem[b]),
+            (record, k_stat, oq[b], odq[b], ou[b], oucmd[b], oqm[b], odqm[b], odiag[b],
+             ostat[b]))
         out_status[b] = st
         out_nrun[b] = nr
