@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -298,7 +298,7 @@ def simulate_batch(
         raise ConfigError("batch", sorted(c.__name__ for c in classes),
                           "one controller class for every run")
     opts.levant_bounds(m)
-    models = []
+    models: list[CompiledModels] = []
     for b, (p, c, a) in enumerate(zip(plant_list, ctrl_list, after_list, strict=True)):
         check_sample_time(c, opts)
         if not uses_builtin_step(c):
@@ -317,8 +317,8 @@ def simulate_batch(
     for c, sd in zip(ctrl_list, seed_list, strict=True):
         c.reset(sd)
     loop = models[0].loop
-    cp = np.stack([c.params_ for c in ctrl_list])
-    cs = np.stack([c.state_ for c in ctrl_list])
+    cp = np.stack([cast(np.ndarray, c.params_) for c in ctrl_list])
+    cs = np.stack([cast(np.ndarray, c.state_) for c in ctrl_list])
     afters = [a if a is not None else p for p, a in zip(plant_list, after_list, strict=True)]
     status = np.zeros(B, dtype=np.int64)
     n_run = np.zeros(B, dtype=np.int64)
