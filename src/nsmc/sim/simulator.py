@@ -292,25 +292,8 @@ def simulate_batch(
         after_list = _broadcast("change_plants", change_plants, B)
     else:  # the same post-change plant for every run, or none
         after_list = [opts.change_plant] * B
-    classes = {type(c) for c in ctrl_list}
     m = int(plant_list[0].n_joints)
-    if len(classes) != 1:
-        raise ConfigError("batch", sorted(c.__name__ for c in classes),
-                          "one controller class for every run")
-    opts.levant_bounds(m)
-    models: list[CompiledModels] = []
-    for b, (p, c, a) in enumerate(zip(plant_list, ctrl_list, after_list, strict=True)):
-        check_sample_time(c, opts)
-        if not uses_builtin_step(c):
-            raise ConfigError("batch", type(c).__name__,
-                              "registered controllers (a Python step cannot run in the batch)")
-        mb = compiled_models(p, c, a) if int(p.n_joints) == m else None
-        if mb is None or (models and mb.loop is not models[0].loop):
-            raise ConfigError(f"batch run {b}", _run_description(p, c, a),
-                              f"plants of {m} joints (post-change plants and nominal models "
-                              "alike) offering the same compiled loop's arrays as run 0: "
-                              "two_link_parameters() or rigid_body_model()")
-        models.append(mb)
+    models = _batch_models(plant_list, ctrl_list, after_list, opts, m)
     seed_list = list(range(B)) if seeds is None else _broadcast("seeds", seeds, B)
     run = prepare_batch(m, reference, duration, opts, seeds=seed_list,
                         initial_errors=initial_errors, record=record, stat_from=stat_from)
@@ -350,6 +333,31 @@ def simulate_batch(
         success=status == STATUS_OK, message=messages, loop_memory=run.mem, record=record,
         params=[describe_run(opts, duration, 0.0, sd, "compiled", p, c, reference)
                 for p, c, sd in zip(plant_list, ctrl_list, seed_list, strict=True)])
+
+
+def _batch_models(plants: list[Any], controllers: list[Controller], afters: list[Any],
+                  opts: SimOptions, m: int) -> list[CompiledModels]:
+    """Each run's compiled arrays, after checking that every run can share one compiled
+    batch: one registered controller class, every run on the same compiled loop."""
+    classes = {type(c) for c in controllers}
+    if len(classes) != 1:
+        raise ConfigError("batch", sorted(c.__name__ for c in classes),
+                          "one controller class for every run")
+    opts.levant_bounds(m)
+    models: list[CompiledModels] = []
+    for b, (p, c, a) in enumerate(zip(plants, controllers, afters, strict=True)):
+        check_sample_time(c, opts)
+        if not uses_builtin_step(c):
+            raise ConfigError("batch", type(c).__name__,
+                              "registered controllers (a Python step cannot run in the batch)")
+        mb = compiled_models(p, c, a) if int(p.n_joints) == m else None
+        if mb is None or (models and mb.loop is not models[0].loop):
+            raise ConfigError(f"batch run {b}", _run_description(p, c, a),
+                              f"plants of {m} joints (post-change plants and nominal models "
+                              "alike) offering the same compiled loop's arrays as run 0: "
+                              "two_link_parameters() or rigid_body_model()")
+        models.append(mb)
+    return models
 
 
 def _run_description(plant: Any, controller: Controller, after: Any) -> str:
