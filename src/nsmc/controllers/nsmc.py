@@ -55,6 +55,7 @@ from .nsmc_kernel import (
     nsmc_fast_step,
     nsmc_state_shapes,
     nsmc_step,
+    nsmc_step_two_joints,
     off_group_mask,
     param_layout,
 )
@@ -237,7 +238,8 @@ def _relations(v: dict[str, Any]) -> None:
 
 # --------------------------------------------------------------------------------------
 @register_controller("nsmc", kernel=nsmc_step, fast_step=nsmc_fast_step,
-                     fast_step_checks=True, preset=False)
+                     fast_step_checks=True, two_joint_kernel=nsmc_step_two_joints,
+                     preset=False)
 class NSMC(Controller):
     """Neuro sliding mode controller for m joints.
 

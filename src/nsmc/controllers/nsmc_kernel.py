@@ -726,3 +726,10 @@ def nsmc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
     else:
         nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m)
 
+
+@kernel
+def nsmc_step_two_joints(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
+    """nsmc_step for the analytic arm's loop, whose plant always has two joints (the
+    simulator checks the controller's n_joints against it): only the literal m = 2 body
+    is compiled, not also the general one nsmc_step carries for other arms."""
+    nsmc_core(p, s, q, dq, qd, dqd, tau, diag, 2)

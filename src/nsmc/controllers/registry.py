@@ -49,6 +49,11 @@ class ControllerSpec:
     fast_step_checks : bool
         The fast entry itself raises ValueError when an input's length is not m (so
         ``Controller.step`` skips its own, slower, check on that path).
+    two_joint_kernel : numba dispatcher or None
+        Optional step of the uniform signature for two joints only, which the analytic
+        arm's loop (always two joints) compiles instead of ``kernel``: a kernel that
+        specialises its body for m = 2 then compiles only that body there (the same
+        operations in the same order, so the same numbers as ``kernel``).
     ref : KernelRef
         The kernel as a compiled loop takes it.
     """
@@ -58,6 +63,7 @@ class ControllerSpec:
     kernel: Any
     fast_step: Any = None
     fast_step_checks: bool = False
+    two_joint_kernel: Any = None
     ref: KernelRef = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -87,7 +93,7 @@ _PRESETS: dict[str, Preset] = {}
 
 
 def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
-                        fast_step_checks: bool = False,
+                        fast_step_checks: bool = False, two_joint_kernel: Any = None,
                         preset: bool = True) -> Callable[[type[Any]], type[Any]]:
     """Class decorator registering a controller and its compiled step.
 
@@ -101,6 +107,8 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
         Reduced entry for Python calls (see :class:`ControllerSpec`).
     fast_step_checks : bool
         The reduced entry checks its inputs' lengths itself (see :class:`ControllerSpec`).
+    two_joint_kernel : numba dispatcher, optional
+        The step for two joints only (see :class:`ControllerSpec`).
     preset : bool
         Also register ``kind`` as a preset built by ``cls.build_for`` (default).
     """
@@ -113,7 +121,8 @@ def register_controller(kind: str, *, kernel: Any, fast_step: Any = None,
                 raise ValueError(f"controller kind {kind!r} is already registered by "
                                  f"{other.cls.__name__}")
         cls.kind = kind
-        _BY_CLASS[cls] = ControllerSpec(kind, cls, kernel, fast_step, fast_step_checks)
+        _BY_CLASS[cls] = ControllerSpec(kind, cls, kernel, fast_step, fast_step_checks,
+                                        two_joint_kernel)
         if preset and kind not in _PRESETS:
             register_preset(kind, cls, cls.build_for, description=summary(cls))
         return cls

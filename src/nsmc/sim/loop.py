@@ -34,11 +34,13 @@ _REFS: dict[str, KernelRef] = {}
 
 def loop_ref(spec) -> KernelRef:  # type: ignore[no-untyped-def]
     """The reference by which the compiled loop runs ``spec``'s step (a registered
-    :class:`~nsmc.controllers.registry.ControllerSpec`). The loops' cache indexes hold
+    :class:`~nsmc.controllers.registry.ControllerSpec`; its two-joint kernel if it has
+    one, as the arm has two joints). The loops' cache indexes hold
     its type, pickled as (dispatcher, key) (:class:`~nsmc.compiled.KernelRefType`)."""
+    fn = spec.two_joint_kernel if spec.two_joint_kernel is not None else spec.kernel
     ref = _REFS.get(spec.kind)
-    if ref is None or ref.fn is not spec.kernel:
-        ref = _REFS[spec.kind] = KernelRef(spec.kind, spec.kernel, files=ARM_KERNEL_SOURCES)
+    if ref is None or ref.fn is not fn:
+        ref = _REFS[spec.kind] = KernelRef(spec.kind, fn, files=ARM_KERNEL_SOURCES)
     return ref
 
 
