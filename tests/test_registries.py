@@ -31,7 +31,7 @@ def test_no_test_module_leaves_a_registration_at_import(pytestconfig):
 def test_every_registry_of_the_architecture_is_watched():
     labels = [r.label for r in registries.registries()]
     assert labels == ["controller", "preset", "plant kind", "metric", "figure",
-                      "numpy reference", "arm", "suite scenario", "C port"]
+                      "numpy reference", "arm", "suite condition", "C port"]
     snap = registries.snapshot()
     assert all(snap[label] for label in labels)  # the built-in ones are there
 
