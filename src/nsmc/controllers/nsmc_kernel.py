@@ -668,10 +668,15 @@ def nn2_adapt_K(p, s, diag, so, po, do, m):
             s[o_k + ji] = lo if v < lo else (hi if v > hi else v)
 
 
-@kernel
+@kernel(inline=True)
 def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
     """One sample of NSMC: steps 2-6 of the algorithm (Sec. 4.1), stage by stage. U_c
-    (step 3) comes before NN1's output (step 2) because NN1's error signal (27) is U_c."""
+    (step 3) comes before NN1's output (step 2) because NN1's error signal (27) is U_c.
+
+    Inlined into its entries (numba IR): as a call, LLVM left it out of line in the
+    closed loop, which then paid a call with eight array descriptors per sample
+    (``benchmarks/bench.py --compare-with``, quick, 7 quiet pairs: the closed loop 0.962x,
+    the batch 1.046x runs/s of the called form)."""
     so = nsmc_s_offsets(m)
     po = nsmc_p_offsets(m)
     do = nsmc_diag_offsets(m)
