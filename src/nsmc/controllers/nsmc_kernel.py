@@ -668,15 +668,11 @@ def nn2_adapt_K(p, s, diag, so, po, do, m):
             s[o_k + ji] = lo if v < lo else (hi if v > hi else v)
 
 
-@kernel(inline=True)
+@kernel
 def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
     """One sample of NSMC: steps 2-6 of the algorithm (Sec. 4.1), stage by stage. U_c
     (step 3) comes before NN1's output (step 2) because NN1's error signal (27) is U_c.
-
-    Inlined into its entries (numba IR): as a call, LLVM left it out of line in the
-    closed loop, which then paid a call with eight array descriptors per sample
-    (``benchmarks/bench.py --compare-with``, quick, 7 quiet pairs: the closed loop 0.962x,
-    the batch 1.046x runs/s of the called form)."""
+"""
     so = nsmc_s_offsets(m)
     po = nsmc_p_offsets(m)
     do = nsmc_diag_offsets(m)
@@ -732,9 +728,17 @@ def nsmc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
         nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m)
 
 
+#: nsmc_core inlined into its caller (numba IR), for the analytic arm's loop: as a call,
+#: LLVM left it out of line there and the loop paid a call with eight array descriptors
+#: per sample (``benchmarks/bench.py --compare-with``, quick, 7 quiet pairs: the closed
+#: loop 0.962x, the batch 1.046x runs/s of the called form). The other entries call it:
+#: inlining it into each of them too cost a cold ``make test`` 45 s of compiling.
+nsmc_core_inlined = kernel(inline=True)(nsmc_core.py_func)
+
+
 @kernel
 def nsmc_step_two_joints(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
     """nsmc_step for the analytic arm's loop, whose plant always has two joints (the
     simulator checks the controller's n_joints against it): only the literal m = 2 body
-    is compiled, not also the general one nsmc_step carries for other arms."""
-    nsmc_core(p, s, q, dq, qd, dqd, tau, diag, 2)
+    is compiled, not also the general one nsmc_step carries for other arms, inlined."""
+    nsmc_core_inlined(p, s, q, dq, qd, dqd, tau, diag, 2)
