@@ -702,6 +702,15 @@ def nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m):
         nn2_adapt_K(p, s, diag, so, po, do, m)            # (37)/(38)
 
 
+#: nsmc_core inlined into its caller (numba IR), for the two-joint bodies of the analytic
+#: arm's loop and of the step called from Python: as a call, LLVM left it out of line
+#: and the loop paid a call with eight array descriptors per sample
+#: (``benchmarks/bench.py --compare-with``, quick, 7 quiet pairs: the closed loop 0.962x,
+#: the batch 1.046x runs/s of the called form). The general bodies call it: inlining it
+#: into every entry cost a cold ``make test`` 45 s of compiling.
+nsmc_core_inlined = kernel(inline=True)(nsmc_core.py_func)
+
+
 @kernel
 def nsmc_fast_step(p, s, q, dq, qd, dqd, tau, diag):
     m = int(p[P.n_joints])
@@ -710,7 +719,7 @@ def nsmc_fast_step(p, s, q, dq, qd, dqd, tau, diag):
     # A literal m = 2 (the paper's arm) gives LLVM constant trip counts and offsets to
     # unroll with; the floating-point operations and their order are the same.
     if m == 2:
-        nsmc_core(p, s, q, dq, qd, dqd, tau, diag, 2)
+        nsmc_core_inlined(p, s, q, dq, qd, dqd, tau, diag, 2)
     else:
         nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m)
 
@@ -726,14 +735,6 @@ def nsmc_step(p, s, t, q, dq, qd, dqd, ddqd, M_hat, h_hat, tau, diag):
         nsmc_core(p, s, q, dq, qd, dqd, tau, diag, 2)
     else:
         nsmc_core(p, s, q, dq, qd, dqd, tau, diag, m)
-
-
-#: nsmc_core inlined into its caller (numba IR), for the analytic arm's loop: as a call,
-#: LLVM left it out of line there and the loop paid a call with eight array descriptors
-#: per sample (``benchmarks/bench.py --compare-with``, quick, 7 quiet pairs: the closed
-#: loop 0.962x, the batch 1.046x runs/s of the called form). The other entries call it:
-#: inlining it into each of them too cost a cold ``make test`` 45 s of compiling.
-nsmc_core_inlined = kernel(inline=True)(nsmc_core.py_func)
 
 
 @kernel
