@@ -263,11 +263,13 @@ def invalid(row: Hyperparameter, m: int, default: Any = None) -> st.SearchStrate
         inner = invalid(Hyperparameter(row.name, None, c.inner, ""), m)
         return inner.filter(lambda v: v is not None)
     if isinstance(c, OneOrPerJoint):
-        one = invalid(Hyperparameter(row.name, None, c.inner, ""), m)
+        # the inner constraint's wrong values that are not sequences: a sequence of valid
+        # numbers (e.g. the array a scalar row counts as wrong) is per joint, valid here
+        one = invalid(Hyperparameter(row.name, None, c.inner, ""), m).filter(
+            lambda v: not isinstance(v, list | tuple | np.ndarray))
         good = valid(Hyperparameter(row.name, None, c.inner, ""), m)
         bad_list = st.tuples(st.lists(good, max_size=3), one).map(lambda t: [*t[0], t[1]])
-        return one.filter(lambda v: not isinstance(v, list) or v == []) | bad_list | \
-            st.just([])
+        return one | bad_list | st.just([])
     if isinstance(c, Matrix) or type(c).__name__ == "InputMaxima":
         return _invalid_array(c, m, default)
     if isinstance(c, NominalModel):
