@@ -18,6 +18,7 @@ import numpy as np
 
 from ..controllers.base import Controller, n_diag
 from ..errors import ConfigError
+from .loop import LoopMemory, LoopOptions, LoopRecords, LoopSignals
 from .options import SimOptions
 from .result import LoopState
 
@@ -189,25 +190,32 @@ class RunInputs:
     def N(self) -> int:
         return int(self.t.size)
 
+    # the groups as plain tuples (the compiled loops take them so, numba typing a named
+    # tuple as another type than the tuples the batch kernels build per run)
     def signals(self) -> tuple[Any, ...]:
         """:class:`~nsmc.sim.loop.LoopSignals`, as the compiled loops take it."""
-        return (self.t, self.qd, self.dqd, self.ddqd, self.dist,
-                self.opts.disturbance is not None, self.noise, self.use_noise)
+        return tuple(LoopSignals(t=self.t, qd=self.qd, dqd=self.dqd, ddqd=self.ddqd,
+                                 dist=self.dist, use_dist=self.opts.disturbance is not None,
+                                 noise=self.noise, use_noise=self.use_noise))
 
     def options(self) -> tuple[Any, ...]:
         """:class:`~nsmc.sim.loop.LoopOptions`."""
         o = self.opts
-        return (o.Ts, o.substeps, o.delay, o.quant_step, o.velocity_mode,
-                o.levant_bounds(self.m), o.saturate, o.max_position, o.max_velocity)
+        return tuple(LoopOptions(Ts=o.Ts, substeps=o.substeps, delay=o.delay,
+                                 quant=o.quant_step, vel_mode=o.velocity_mode,
+                                 lev_L=o.levant_bounds(self.m), saturate=o.saturate,
+                                 max_q=o.max_position, max_dq=o.max_velocity))
 
     def memory(self) -> tuple[Any, ...]:
         """:class:`~nsmc.sim.loop.LoopMemory`."""
-        return (self.x, self.k0, self.mem)
+        return tuple(LoopMemory(x=self.x, k0=self.k0, mem=self.mem))
 
     def records(self) -> tuple[Any, ...]:
         """:class:`~nsmc.sim.loop.LoopRecords`."""
-        return (self.record, self.k_stat, *(self.out[k] for k in RECORDS), self.out_diag,
-                self.stat)
+        o = self.out
+        return tuple(LoopRecords(record=self.record, k_stat=self.k_stat, q=o["q"], dq=o["dq"],
+                                 u=o["u"], u_cmd=o["u_cmd"], q_meas=o["q_meas"],
+                                 dq_meas=o["dq_meas"], diag=self.out_diag, stat=self.stat))
 
 
 def _buffers(lead: tuple[int, ...], R: int, m: int

@@ -47,7 +47,14 @@ from ..io import to_jsonable
 from ..plants.base import Plant
 from ..trajectories import Reference
 from .engines import CompiledModels, compiled_models, uses_builtin_step
-from .loop import STATUS_BAD_TORQUE, STATUS_BOUND, STATUS_NONFINITE, STATUS_OK
+from .loop import (
+    STATUS_BAD_TORQUE,
+    STATUS_BOUND,
+    STATUS_NONFINITE,
+    STATUS_OK,
+    LoopControl,
+    LoopPlant,
+)
 from .options import SimOptions
 from .result import BatchResult, LoopState, SimulationResult
 from .setup import RunInputs, check_sample_time, prepare_batch, prepare_run, run_samples
@@ -91,9 +98,11 @@ def run_compiled(models: CompiledModels, plant: Any, controller: Controller,
     after = run.opts.change_plant if run.opts.change_plant is not None else plant
     spec_ref = models.loop.step_ref(_spec(controller))
     status, n_run = models.loop.single(
-        spec_ref, (models.plant, models.after, np.asarray(plant.tau_max, float),
-         np.asarray(after.tau_max, float), run.k_change),
-        (controller.params_, controller.state_, models.nominal, controller.needs_model),
+        spec_ref,
+        tuple(LoopPlant(models.plant, models.after, np.asarray(plant.tau_max, float),
+                        np.asarray(after.tau_max, float), run.k_change)),
+        tuple(LoopControl(controller.params_, controller.state_, models.nominal,
+                          controller.needs_model)),
         run.signals(), run.options(), run.memory(), run.records())
     return int(status), int(n_run)
 
@@ -307,10 +316,13 @@ def simulate_batch(
     n_run = np.zeros(B, dtype=np.int64)
     loop.batch(
         loop.step_ref(_spec(ctrl_list[0])),
-        (loop.stack([mb.plant for mb in models]), loop.stack([mb.after for mb in models]),
-         np.stack([np.asarray(p.tau_max, float) for p in plant_list]),
-         np.stack([np.asarray(p.tau_max, float) for p in afters]), run.k_change),
-        (cp, cs, loop.stack([mb.nominal for mb in models]), ctrl_list[0].needs_model),
+        tuple(LoopPlant(loop.stack([mb.plant for mb in models]),
+                        loop.stack([mb.after for mb in models]),
+                        np.stack([np.asarray(p.tau_max, float) for p in plant_list]),
+                        np.stack([np.asarray(p.tau_max, float) for p in afters]),
+                        run.k_change)),
+        tuple(LoopControl(cp, cs, loop.stack([mb.nominal for mb in models]),
+                          ctrl_list[0].needs_model)),
         run.signals(), run.options(), run.memory(), run.records(), status, n_run)
     for c, s_b in zip(ctrl_list, cs, strict=True):
         assert c.state_ is not None
