@@ -9,6 +9,7 @@ import numpy as np
 from ..compiled import kernel
 from ..errors import ConfigError
 from .base import Controller, as_matrix, joint_count
+from .hyperparameters import above
 from .registry import register_controller, register_preset
 
 
@@ -118,14 +119,11 @@ def _bandwidth_build(plant: Any, Ts: float, /, *, reference: Any = None,
     if not callable(mass):
         raise ConfigError("controller.kind", "pd_bandwidth",
                           "a plant with a mass matrix (diag M(0) sizes the gains)")
-    if not (isinstance(bandwidth, int | float) and not isinstance(bandwidth, bool)
-            and np.isfinite(bandwidth) and bandwidth > 0):
-        raise ConfigError("controller.bandwidth", bandwidth, "a frequency > 0 (rad/s)")
-    if not (isinstance(zeta, int | float) and not isinstance(zeta, bool)
-            and np.isfinite(zeta) and zeta > 0):
-        raise ConfigError("controller.zeta", zeta, "a damping ratio > 0")
-    inertia = np.diag(np.asarray(mass(np.zeros(int(plant.n_joints))), float))
-    pd = PD.with_bandwidth(inertia, float(bandwidth), zeta=float(zeta))
+    m = int(plant.n_joints)
+    omega = above(0.0, "a frequency > 0 (rad/s)").check("controller.bandwidth", bandwidth, m)
+    damping = above(0.0, "a damping ratio > 0").check("controller.zeta", zeta, m)
+    inertia = np.diag(np.asarray(mass(np.zeros(m)), float))
+    pd = PD.with_bandwidth(inertia, omega, zeta=damping)
     if not hyper:
         return pd
     return PD(**{"n_joints": pd.n_joints, "Kp": pd.Kp, "Kd": pd.Kd, **hyper})
