@@ -162,6 +162,9 @@ NSMC_OPTIONS = {
     # the estimator and the per-joint step; the elbow's gain per sample (~0.65) meets
     # the cap 0.1, the base joint's (~0.06) does not
     "sliding_rate": dict(nn1_step="sliding_rate", nn1_rate_cap=0.1),
+    # b given per joint (an identification's): the estimator's sums run but are not read
+    "sliding_rate_given_b": dict(nn1_step="sliding_rate", nn1_rate_cap=0.1,
+                                 nn1_rate_b=(0.9, 9.0)),
     "normalised_leak": dict(nn1_step="normalised", nn1_leak=0.02),
 }
 

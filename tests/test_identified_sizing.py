@@ -151,3 +151,35 @@ def test_paper_arm_with_identification():
     K0 = np.diag(np.asarray(c.get_params()["K_init"]))
     assert K0[0] == 400.0
     np.testing.assert_allclose(ident.loop_gain(H_SLOPE * K0, p.Ts)[1], LOOP_GAIN, rtol=1e-12)
+
+
+def test_the_slope_is_lowered_through_the_surface_where_k_would_fall_below_the_need():
+    """A generated arm (tuning population, seed 3, arm 0) whose light base joints allow a
+    slope of ~14 N m s/rad against a ~150 N m equivalent control: K_jj stays at
+    K_EQUIVALENT_MARGIN x the equivalent-control peak (or its torque-sized value, if
+    lower), row j of G carries the rest, its direction G_p / G_v unchanged, and the
+    slope h'(0) G_v K_jj b_j Ts is held at LOOP_GAIN as before."""
+    from nsmc.controllers.nsmc import K_EQUIVALENT_MARGIN
+    from nsmc.plants.population import population_arm
+
+    p = population_arm(3, 0)
+    plant, ref = p.make_plant(), p.make_reference()
+    ident = from_model(plant, ref, p.Ts)
+    m = plant.n_joints
+    before = NSMC.recommended(plant, ref, Ts=p.Ts)
+    c = NSMC.recommended(plant, ref, Ts=p.Ts, identification=ident)
+    K0b, _, Gv0b, _ = _nsmc_gains(before, m)
+    K0, _, Gv0, _ = _nsmc_gains(c, m)
+    need = K_EQUIVALENT_MARGIN * np.asarray(ident.ueq_peak)
+    slope = ident.loop_gain(H_SLOPE * Gv0 * K0, p.Ts)
+    assert np.all(slope <= LOOP_GAIN * TOL)
+    assert np.all(K0 >= np.minimum(K0b, need) / TOL) and np.all(K0 <= K0b * TOL)
+    through_g = Gv0 < Gv0b / TOL
+    assert through_g.sum() >= 2, (K0, need, Gv0)  # the arm's base joints
+    np.testing.assert_allclose(slope[through_g], LOOP_GAIN, rtol=1e-12)
+    np.testing.assert_allclose(K0[through_g], np.minimum(K0b, need)[through_g], rtol=1e-12)
+    G, Gb = np.asarray(c.get_params()["G_init"]), np.asarray(before.get_params()["G_init"])
+    np.testing.assert_allclose(G[:, :m] / Gv0[:, None], Gb[:, :m] / Gv0b[:, None],
+                               rtol=1e-12)
+    # the sliding-rate step reads the identified b (not its online estimate)
+    np.testing.assert_array_equal(c.get_params()["nn1_rate_b"], ident.b_max)

@@ -98,6 +98,52 @@ def test_one_update_moves_the_output_by_the_gain_times_the_error_signal(kappa, c
     np.testing.assert_allclose(dU, gain * Uc, rtol=0.02)
 
 
+def test_a_given_b_is_read_instead_of_the_estimate():
+    """nn1_rate_b > 0 (an identification's b_j): one update moves U_eq_hat,j by
+    min(kappa h'(0) G_v K_jj b_j Ts, cap) U_c,j with that b_j, whatever the estimator's
+    sums say (set here to b = 0, which would stop learning); a 0 entry still reads the
+    estimate."""
+    c0 = NSMC.recommended(nn1_step="sliding_rate", adapt_nn2=False)
+    p = c0.get_params()
+    Gv = np.diag(np.asarray(p["G_init"], float)[:, 2:])
+    K = np.diag(np.asarray(p["K_init"], float))
+    given = np.array([0.2, 1.0])
+    c = NSMC.recommended(nn1_step="sliding_rate", adapt_nn2=False, nn1_rate_b=given)
+    c.reset(0)
+    v = c.state_layout().views(c.state_)
+    v["rate_est"][:, 5] = 1e12  # an estimate of 0 that swamps the regulariser
+    v["count"][...] = 10.0
+    q, dq, qd, dqd = np.zeros(2), np.zeros(2), np.array([0.01, -0.005]), np.zeros(2)
+    est0 = v["rate_est"].copy()
+    out = []
+    for _ in range(2):
+        v["rate_est"][...] = est0
+        c.step(0.0, q, dq, qd, dqd, np.zeros(2))
+        out.append({k: np.array(x) for k, x in c.diagnostics.items()})
+    dU = out[1]["U_eq"] - out[0]["U_eq"]
+    gain = np.minimum(0.7 * 0.5 * Gv * K * given * 0.002, 0.05)
+    np.testing.assert_allclose(dU, gain * out[0]["U_c"], rtol=0.02)
+    # the same with the joint's b left at 0: the estimate (0) is read, no learning
+    c2 = NSMC.recommended(nn1_step="sliding_rate", adapt_nn2=False,
+                          nn1_rate_b=(0.0, 1.0)).reset(0)
+    v2 = c2.state_layout().views(c2.state_)
+    v2["rate_est"][:, 5] = 1e12
+    v2["count"][...] = 10.0
+    u = []
+    for _ in range(2):
+        v2["rate_est"][...] = est0
+        c2.step(0.0, q, dq, qd, dqd, np.zeros(2))
+        u.append(np.array(c2.diagnostics["U_eq"]))
+    assert abs(u[1][0] - u[0][0]) < 1e-3 * abs(gain[0] * out[0]["U_c"][0])
+    assert abs(u[1][1] - u[0][1]) > 0.5 * abs(gain[1] * out[0]["U_c"][1])
+
+
+@pytest.mark.parametrize("value", [-0.1, (1.0, -1.0), (1.0, 2.0, 3.0), float("nan"), "x"])
+def test_a_bad_given_b_is_refused(value):
+    with pytest.raises(ConfigError, match="nsmc.nn1_rate_b"):
+        NSMC.recommended(nn1_step="sliding_rate", nn1_rate_b=value).reset(0)
+
+
 def test_a_warm_start_from_a_state_without_it_restarts_the_estimator():
     """A state trained with the option off has a large sample count and an empty
     estimator; loaded into a controller with the option on, the estimator starts from

@@ -62,20 +62,22 @@ def test_every_slot_is_packed_from_a_row_or_its_own_rule():
 
 @pytest.mark.parametrize("m", [1, 2, 3, 4])
 def test_the_packed_vector_has_the_kernels_offsets(m):
+    b = np.arange(1.0, m + 1.0) * 0.5
     c = NSMC.for_joints(m, np.arange(1.0, m + 1.0) * 10.0, nn1_step="sliding_rate",
-                        gain_backoff=0.5, input_max=(1.0, 2.0))
+                        gain_backoff=0.5, input_max=(1.0, 2.0), nn1_rate_b=b)
     p = c.reset(0).params_
-    o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, end = \
+    o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, o_rate_b, end = \
         nsmc_p_offsets.py_func(m)
     layout = param_layout(m)
     assert p.size == end == layout.size
     assert layout.offsets[:-1] == [o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask,
-                                   o_kmask]
+                                   o_kmask, o_rate_b]
     v = c.get_params()
     np.testing.assert_array_equal(p[o_umax:o_zmax], v["U_max"])
     np.testing.assert_array_equal(p[o_kmax:o_gmask], np.asarray(v["K_max"]).ravel())
-    np.testing.assert_array_equal(p[o_kmask:end],
+    np.testing.assert_array_equal(p[o_kmask:o_rate_b],
                                   (np.asarray(v["K_min"]) != np.asarray(v["K_max"])).ravel())
+    np.testing.assert_array_equal(p[o_rate_b:end], b)
     assert p[P.n_joints] == m and p[P.nn1_rate_gain] == 0.7 and p[P.gain_backoff] == 0.5
     assert not np.any(p[PARAMS.slot_of("nn1_per_joint") + 1:PARAMS.header])  # spare
 

@@ -217,6 +217,12 @@ HYPERPARAMETERS = HyperparameterTable("nsmc", [
                    "nn1_rate_cap"),
     Hyperparameter("nn1_hidden", "shared", Choice(NN1_HIDDEN), "every output reads all 4n "
                    "hidden units (23), or only its joint's group of 8", "nn1_per_joint"),
+    Hyperparameter("nn1_rate_b", 0.0,
+                   Matrix(lambda m: (m,), lambda a: not np.any(a < 0),
+                          "numbers >= 0 (1/(kg m^2); 0: estimated online)"),
+                   "nn1_step = 'sliding_rate': each joint's control effectiveness b_j "
+                   "~ (M^-1)_jj the step reads (an identification's); 0: estimated online",
+                   "nn1_rate_b"),
 ])
 
 
@@ -552,6 +558,14 @@ NN1_UEQ_MARGIN = 3.0
 #: with an identification, K's off-diagonal limits within this fraction of the row's
 #: K_max,jj
 OFFDIAG_FRACTION = 0.005
+#: with an identification, the sampled loop's slope is lowered through K_jj down to
+#: this x the identified equivalent-control peak, and through row j of G beyond it:
+#: lowering K alone left arms whose light base joint allows a slope of ~14 N m s/rad
+#: with K_jj = 14 N m against a 150 N m equivalent control, so neither the twin nor
+#: NSMC could hold the reference (0.6-1 rad errors). Chosen on population seeds 1-4
+#: (80 arms, 8 cycles): all any-arm targets on 42 arms with K alone, 47 / 49 / 50 / 50
+#: with 1, 1.5, 2, 3 (docs/identification.md)
+K_EQUIVALENT_MARGIN = 2.0
 NN1_SCALE_FLOOR = 0.1
 
 
@@ -583,6 +597,17 @@ def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
     d = np.diag_indices(m)
     f = slope_factor(H_SLOPE * Gv0 * K0[d], ident, Ts, LOOP_GAIN)
     off = ~np.eye(m, dtype=bool)
+    # K_jj no lower than K_EQUIVALENT_MARGIN x the equivalent control's peak (its
+    # torque-sized value if that is lower): the rest of the factor lowers row j of G,
+    # whose direction G_p / G_v (the surface) stays, so the slope at S = 0 is the same
+    # and the corrective control can still reach the torque the reference needs
+    fK = np.maximum(f, np.minimum(1.0, K_EQUIVALENT_MARGIN
+                                  * np.asarray(ident.ueq_peak, float) / K0[d]))
+    fG = f / fK
+    for X, printed in (("G_init", PAPER_G_INIT), ("G_min", PAPER_G_MIN),
+                       ("G_max", PAPER_G_MAX)):
+        out[X] = np.array(out.get(X, printed), dtype=float) * fG[:, None]
+    Gv0, Gvmax, f = Gv0 * fG, Gvmax * fG, fK
     K0[d] *= f
     Kmin[d] = np.minimum(Kmin[d] * f, K0[d])
     Kmax[d] *= f
@@ -599,6 +624,9 @@ def identified_gains(kw: dict[str, Any], identification: Any, Ts: float, *,
     f3 = slope_factor(H_SLOPE * Gvmax * Kmax[d], ident, Ts, LOOP_GAIN_LIMIT)
     Gmax[d[0], m + d[1]] = np.maximum(Gvmax * f3, Gv0)
     out.update(K_init=K0, K_min=Kmin, K_max=Kmax, G_max=Gmax)
+    # the sliding-rate step reads the identified b instead of estimating it online (the
+    # estimate assumes unsaturated torque and a joint moved by its own torque only)
+    out.setdefault("nn1_rate_b", ident.b_max)
     # (37)'s first term moves K by g1 S Int h dt, N m whatever K's scale: on a joint
     # whose K was lowered by f its relative rate grows by 1/f. g1 scales with the
     # smallest f (gammas are one set for all joints), so no joint's K runs away.

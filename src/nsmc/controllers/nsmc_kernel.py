@@ -82,7 +82,7 @@ P_HEADER = PARAMS.header
 #: the blocks of p after the header, in storage order (shapes: nsmc_param_shapes); the
 #: masks hold 1 where G or K adapts (its limits differ)
 PARAM_BLOCKS = ("U_max", "input_max", "G_min", "G_max", "K_min", "K_max", "G_adapts",
-                "K_adapts")
+                "K_adapts", "nn1_rate_b")
 _BLOCK_PACK: dict[str, Any] = {
     "G_adapts": lambda v: v["G_min"] != v["G_max"],
     "K_adapts": lambda v: v["K_min"] != v["K_max"]}
@@ -104,15 +104,16 @@ def off_group_mask(m: int) -> np.ndarray:
 @kernel(inline=True)
 def nsmc_param_shapes(m):
     """Sizes of the blocks of PARAM_BLOCKS for m joints (n = 2m): U_max (m), input_max
-    (2n), G_min, G_max (m x n), K_min, K_max (m x m), the G and K masks."""
+    (2n), G_min, G_max (m x n), K_min, K_max (m x m), the G and K masks, the sliding-rate
+    step's given b (m)."""
     n = 2 * m
-    return (m, 2 * n, m * n, m * n, m * m, m * m, m * n, m * m)
+    return (m, 2 * n, m * n, m * n, m * m, m * m, m * n, m * m, m)
 
 
 @kernel(inline=True)
 def nsmc_p_offsets(m):
     """Offsets in p of the PARAM_BLOCKS (U_max, Z_max, G_min, G_max, K_min, K_max, G
-    mask, K mask), then the total length."""
+    mask, K mask, given b), then the total length."""
     b = nsmc_param_shapes(m)
     o_umax = P_HEADER
     o_zmax = o_umax + b[0]
@@ -122,8 +123,10 @@ def nsmc_p_offsets(m):
     o_kmax = o_kmin + b[4]
     o_gmask = o_kmax + b[5]
     o_kmask = o_gmask + b[6]
-    end = o_kmask + b[7]
-    return ParamOffsets(o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask, end)
+    o_rate_b = o_kmask + b[7]
+    end = o_rate_b + b[8]
+    return ParamOffsets(o_umax, o_zmax, o_gmin, o_gmax, o_kmin, o_kmax, o_gmask, o_kmask,
+                        o_rate_b, end)
 
 
 def param_layout(m: int) -> ParamLayout:
@@ -450,12 +453,14 @@ def nn1_sliding_rate_step(p, s, zz, yy, so, po, m):
     o_kmax = po.K_max
     grouped = p[P.nn1_per_joint] != 0.0
     for k in range(m):
-        est = o_rate + k * RATE_EST_COLS
-        K_max_kk = p[o_kmax + k * m + k]
-        prior = RATE_EST_PRIOR * K_max_kk * K_max_kk
-        b = s[est + EST_SUM_DA_DTAU] / (s[est + EST_SUM_DTAU2] + prior)
-        if b < 0.0:
-            b = 0.0
+        b = p[po.nn1_rate_b + k]
+        if b <= 0.0:  # not given: the estimate
+            est = o_rate + k * RATE_EST_COLS
+            K_max_kk = p[o_kmax + k * m + k]
+            prior = RATE_EST_PRIOR * K_max_kk * K_max_kk
+            b = s[est + EST_SUM_DA_DTAU] / (s[est + EST_SUM_DTAU2] + prior)
+            if b < 0.0:
+                b = 0.0
         gain = p[P.nn1_rate_gain] * 0.5 * s[o_g + k * n + m + k] * s[o_k + k * m + k] \
             * b * Ts
         if gain > p[P.nn1_rate_cap]:

@@ -94,7 +94,8 @@ def _named(prefix: str, names: tuple[str, ...], values: tuple[int, ...]) -> Cons
 # --------------------------------------------------------------------------------------
 # NSMC: the slots its C file reads are the options it implements; any other must be 0
 # --------------------------------------------------------------------------------------
-NSMC_P_OFFSETS = ("UMAX", "ZMAX", "GMIN", "GMAX", "KMIN", "KMAX", "GMASK", "KMASK", "END")
+NSMC_P_OFFSETS = ("UMAX", "ZMAX", "GMIN", "GMAX", "KMIN", "KMAX", "GMASK", "KMASK", "RATE_B",
+                  "END")
 NSMC_S_OFFSETS = ("WZ", "WY", "G", "K", "INT", "HPREV", "SPREV", "COUNT", "RATE", "Z", "Y",
                   "DY", "E", "END")
 NSMC_STATE_BLOCKS = ("W_z", "W_y", "G", "K", "int_h", "h_prev", "S_prev", "count",
