@@ -541,6 +541,8 @@ def recommended_sizing(plant: Any, reference: Any = None,
 #: gain 2 / cap 0.2 is the middle of a plateau (gain 2-3, cap 0.1-0.3: 14-17 of 40;
 #: gain 0.7: 10; gain 5: 13). NN2 off: the same form with NN2 adapting met 8 of 40;
 #: K and G stay at their identified sizes, which is what NN2 would otherwise move.
+#: The step reads the identified b (identified_gains sets nn1_rate_b): with the online
+#: estimate, 35 of 80 arms of seeds 1-4 met all targets, 42 with the identified b.
 IDENTIFIED_READINGS: dict[str, Any] = {
     "nn1_step": "sliding_rate",
     "nn1_rate_gain": 2.0,
