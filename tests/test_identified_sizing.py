@@ -151,3 +151,100 @@ def test_paper_arm_with_identification():
     K0 = np.diag(np.asarray(c.get_params()["K_init"]))
     assert K0[0] == 400.0
     np.testing.assert_allclose(ident.loop_gain(H_SLOPE * K0, p.Ts)[1], LOOP_GAIN, rtol=1e-12)
+
+
+def test_fel_learning_time_lengthened(ur10):
+    from nsmc.controllers.fel import DEFAULT_LEARNING_TIME, IDENTIFIED_LEARNING_TIME
+
+    plant, ref, Ts, ident = ur10
+    c = build_controller("fel", plant, Ts, reference=ref, identification=ident)
+    assert c.get_params()["learning_time"] == IDENTIFIED_LEARNING_TIME > DEFAULT_LEARNING_TIME
+    assert build_controller("fel", plant, Ts, reference=ref).get_params()[
+        "learning_time"] == DEFAULT_LEARNING_TIME
+    given = build_controller("fel", plant, Ts, reference=ref, identification=ident,
+                             learning_time=0.02)
+    assert given.get_params()["learning_time"] == 0.02
+
+
+def test_rbf_smc_rate_and_output_bound(ur10):
+    """gamma lowered with K_D (Gamma ||Phi||^2 = RULE_RATE K_D still), and the
+    e-modification's bound ||Phi||^2 / sigma at IDENTIFIED_OUTPUT_BOUND x the identified
+    equivalent-control peak, within [RULE_OUTPUT_FLOOR, RULE_OUTPUT_BOUND] tau_max."""
+    from nsmc.controllers import rbf_smc as r
+
+    plant, ref, Ts, ident = ur10
+    m = plant.n_joints
+    before = build_controller("rbf_smc", plant, Ts, reference=ref).get_params()
+    p = build_controller("rbf_smc", plant, Ts, reference=ref, identification=ident).get_params()
+    np.testing.assert_allclose(np.asarray(p["gamma"]) / np.asarray(p["K_D"]),
+                               np.asarray(before["gamma"]) / np.asarray(before["K_D"]),
+                               rtol=1e-12)
+    assert np.any(np.asarray(p["gamma"]) < np.asarray(before["gamma"]))
+    phi_sq = m * r._PHI_SQ_PER_DIM ** r.N_INPUTS
+    bound = phi_sq / np.asarray(p["sigma"])
+    tau, ueq = np.asarray(ident.tau_max), np.asarray(ident.ueq_peak)
+    np.testing.assert_allclose(
+        bound, np.clip(r.IDENTIFIED_OUTPUT_BOUND * ueq, r.RULE_OUTPUT_FLOOR * tau,
+                       r.RULE_OUTPUT_BOUND * tau), rtol=1e-12)
+    inside = r.IDENTIFIED_OUTPUT_BOUND * ueq > r.RULE_OUTPUT_FLOOR * tau
+    assert inside.any()
+    # the range the reference needs is kept: >= 2 x the peak where the floor does not bind
+    assert np.all(bound[inside] >= 2 * ueq[inside] * (1 - 1e-12))
+    assert np.all(bound <= phi_sq / np.asarray(before["sigma"]) * TOL)
+    c = build_controller("rbf_smc", plant, Ts, reference=ref, identification=ident,
+                         modification="sigma", sigma=[1e-3] * m)
+    np.testing.assert_array_equal(c.get_params()["sigma"], [1e-3] * m)
+
+
+def test_slotine_li_gamma_lowered_with_kd(ur10):
+    """Gamma x the smallest K_D factor: the averaged parameter-error dynamics' fastest
+    mode stays no faster than 1 / T_a after K_D is lowered."""
+    from nsmc.controllers.slotine_li import excitation
+
+    plant, ref, Ts, ident = ur10
+    m = plant.n_joints
+    before = build_controller("slotine_li", plant, Ts, reference=ref)
+    c = build_controller("slotine_li", plant, Ts, reference=ref, identification=ident)
+    f = np.asarray(c.get_params()["K_D"]) / np.asarray(before.get_params()["K_D"])
+    assert f.min() < 1
+    g = np.asarray(c.get_params()["Gamma"])
+    np.testing.assert_allclose(g, np.asarray(before.get_params()["Gamma"]) * f.min()
+                               * _slotine_extra(), rtol=1e-12)
+    # lambda_max(Gamma A) along the reference, A = mean Y' K_D^-1 Y at the lowered K_D
+    reg = c._regressor_fn(m)
+    q, dq, ddq = excitation(ref, m)
+    w = 1.0 / np.sqrt(np.asarray(c.get_params()["K_D"])).reshape(m, 1)
+    A = sum((reg(q[k], dq[k], dq[k], ddq[k]) * w).T @ (reg(q[k], dq[k], dq[k], ddq[k]) * w)
+            for k in range(q.shape[0])) / q.shape[0]
+    sq = np.sqrt(g)
+    rate = np.linalg.eigvalsh(sq[:, None] * A * sq[None, :])[-1]
+    assert rate <= (1.0 / c.adaptation_time) * (1 + 1e-9)
+    # at the torque-sized Gamma it would be faster: the check can fail
+    g0 = np.sqrt(np.asarray(before.get_params()["Gamma"]))
+    assert np.linalg.eigvalsh(g0[:, None] * A * g0[None, :])[-1] > 1.0 / c.adaptation_time
+
+
+def _slotine_extra():
+    from nsmc.controllers import slotine_li
+
+    return slotine_li.IDENTIFIED_GAMMA_FACTOR
+
+
+def test_super_twisting_k1_capped_by_its_limit_cycle(ur10):
+    from nsmc.controllers.super_twisting import IDENTIFIED_CHATTER, IDENTIFIED_K1_RAISE
+
+    plant, ref, Ts, ident = ur10
+    k1_0 = np.asarray(build_controller("super_twisting", plant, Ts, reference=ref)
+                      .get_params()["k1"])
+    c = build_controller("super_twisting", plant, Ts, reference=ref, identification=ident)
+    k1 = np.asarray(c.get_params()["k1"])
+    torque = ident.b_max * Ts * k1 ** 2 / 2  # G_v = 1 on the default surface
+    assert np.all(torque <= IDENTIFIED_CHATTER * np.asarray(ident.tau_max) * TOL)
+    assert np.all(k1 <= IDENTIFIED_K1_RAISE * k1_0 * TOL)
+    raised, capped = k1 > k1_0, k1 < IDENTIFIED_K1_RAISE * k1_0 * (1 - 1e-12)
+    assert raised.any() and capped.any()  # UR10: heavy base joints raised, wrists capped
+    # the model-based form is unchanged
+    a = build_controller("super_twisting_model", plant, Ts, reference=ref).get_params()
+    b = build_controller("super_twisting_model", plant, Ts, reference=ref,
+                         identification=ident).get_params()
+    np.testing.assert_array_equal(a["k1"], b["k1"])

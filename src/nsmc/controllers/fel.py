@@ -40,6 +40,12 @@ K_D_FRACTION = 0.4
 DEFAULT_LAMBDA = 20.0
 #: the learning-rate rule's time constant, s: lr = 1 / (T_l (n_h + 1))
 DEFAULT_LEARNING_TIME = 0.05
+#: with an identification, the learning time is at least this (s). On the generated arms
+#: (population seeds 1-4, 80 arms, 8 cycles) saturation after the 3rd cycle stays <= 5 %
+#: on 54 / 73 / 76 / 77 / 77 of 80 at T_l = 0.05 (the rule without one) / 0.2 / 0.5 /
+#: 1 / 2 s: at 0.05 s the network (whose hidden layer every joint's error trains) winds
+#: up against the lowered K_D and swings at +-U_max
+IDENTIFIED_LEARNING_TIME = 1.0
 #: |q|, |q'|, |q''| maxima (rad, rad/s, rad/s^2) that normalise Z without a reference
 DEFAULT_BOUNDS = (math.pi, 5.0, 25.0)
 
@@ -223,11 +229,14 @@ class FEL(Controller):
 
     def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
         """K_D held to the sampled loop gain K_D b_max Ts <= LOOP_GAIN of an
-        identification (:func:`nsmc.controllers.sizing.slope_factor`)."""
+        identification (:func:`nsmc.controllers.sizing.slope_factor`), and the learning
+        time at least IDENTIFIED_LEARNING_TIME."""
         from .sizing import slope_factor
 
         K_D = np.broadcast_to(np.asarray(self.K_D, float), (int(self.n_joints),))
-        return {"K_D": K_D * slope_factor(K_D, identification, Ts)}
+        out: dict[str, Any] = {"K_D": K_D * slope_factor(K_D, identification, Ts)}
+        out["learning_time"] = max(float(self.learning_time), IDENTIFIED_LEARNING_TIME)
+        return out
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         m = joint_count(self.name, self.n_joints)

@@ -51,6 +51,15 @@ RULE_PHI_B = 1.0  # rad/s
 RULE_RATE = 20.0  # 1/s: Gamma ||Phi||^2 = RULE_RATE K_D
 RULE_OUTPUT_BOUND = 10.0  # the e-modification bounds the output near 10 tau_max
 RULE_LEVELS = 5
+#: with an identification, the e-modification bounds the network's output near this
+#: multiple of the identified equivalent-control peak (within [RULE_OUTPUT_FLOOR,
+#: RULE_OUTPUT_BOUND] tau_max) instead of 10 tau_max. On the generated arms (population
+#: seeds 1-4, 80 arms, 8 cycles, Gamma lowered with K_D) saturation after the 3rd cycle
+#: stays <= 5 % on 77 / 75 / 69 / 65 of 80 at 1 / 2 / 3 / 5 x the peak, 52 at 10 tau_max:
+#: a network free to reach 10 tau_max winds up on a joint the limits cannot serve
+IDENTIFIED_OUTPUT_BOUND = 2.0
+#: the lowest output bound, in tau_max (a joint whose identified peak is ~0)
+RULE_OUTPUT_FLOOR = 0.1
 
 # scalar slots of p
 RP_M, RP_L, RP_TS, RP_PHI, RP_MOD = 0, 1, 2, 3, 4
@@ -280,7 +289,10 @@ class RBFSMC(Controller):
 
     def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
         """K_D and K held together to the sampled loop gain G_v (K_D + K / phi_b) b_max Ts
-        <= LOOP_GAIN of an identification (:func:`nsmc.controllers.sizing.slope_factor`)."""
+        <= LOOP_GAIN of an identification (:func:`nsmc.controllers.sizing.slope_factor`),
+        gamma lowered with them; the e-modification's sigma = ||Phi||^2 / bound, bound =
+        IDENTIFIED_OUTPUT_BOUND x the identified equivalent-control peak within
+        [RULE_OUTPUT_FLOOR, RULE_OUTPUT_BOUND] tau_max (e-modification only)."""
         from .sizing import slope_factor
 
         m = int(self.n_joints)
@@ -288,7 +300,20 @@ class RBFSMC(Controller):
         K = np.broadcast_to(np.asarray(self.K, float), (m,))
         Gv = np.diag(np.asarray(self.G, float)[:, m:])
         f = slope_factor(Gv * (K_D + K / float(self.boundary_layer)), identification, Ts)
-        return {"K_D": K_D * f, "K": K * f}
+        gamma = np.broadcast_to(np.asarray(self.gamma, float), (m,))
+        sigma = np.broadcast_to(np.asarray(self.sigma, float), (m,))
+        tau = np.asarray(identification.tau_max, float)
+        ueq = np.asarray(identification.ueq_peak, float)
+        phi_sq = m * _PHI_SQ_PER_DIM ** N_INPUTS
+        bound = np.clip(IDENTIFIED_OUTPUT_BOUND * ueq, RULE_OUTPUT_FLOOR * tau,
+                        RULE_OUTPUT_BOUND * tau)
+        with np.errstate(divide="ignore"):
+            sig = np.where(np.isfinite(bound) & (bound > 0), phi_sq / bound, sigma)
+        if self.modification != "e":  # sigma-modification: its sigma bounds W, not this
+            sig = sigma
+        # gamma with K_D, so Gamma ||Phi||^2 = RULE_RATE K_D still holds
+        out: dict[str, Any] = {"K_D": K_D * f, "K": K * f, "gamma": gamma * f, "sigma": sig}
+        return out
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         name = "rbf_smc"

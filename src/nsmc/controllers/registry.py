@@ -222,9 +222,8 @@ def build_controller(name: str, plant: Any, Ts: float, /, reference: Any = None,
     JSON): the rule then also reads what the arm showed. NSMC's presets take it into
     their sizing; a class with ``sized_to(identification, Ts) -> dict`` has those
     hyperparameters replaced (keys given in ``hyper`` are kept as given); a class
-    without it is unchanged (the model-based laws, whose loop does not depend on b, and
-    the super-twisting law, which has no finite slope at S = 0 to hold:
-    docs/identification.md).
+    without it (the model-based laws, whose loop does not depend on b) is unchanged
+    (docs/identification.md).
     """
     p = preset(name)
     if identification is not None:

@@ -53,6 +53,14 @@ DEFAULT_ADAPTATION_TIME = 3.0
 DEFAULT_BOUNDS = (math.pi, 5.0, 25.0)
 #: samples of the reference (or of the default box) the Gamma rule averages over
 N_EXCITATION = 400
+#: with an identification, Gamma x min_j f_j x IDENTIFIED_GAMMA_FACTOR, f_j the factor
+#: that lowered K_D,j: the min keeps the averaged parameter-error dynamics' fastest
+#: mode no faster than 1 / T_a at the lowered K_D (Gamma was sized at the torque-sized
+#: one); the factor slows it further. On the generated arms (population seeds 1-4, 80
+#: arms, 8 cycles) saturation after the 3rd cycle stays <= 5 % on 59 / 64 / 71 / 75 of 80
+#: with Gamma unchanged / factor 1 / 0.1 / 0.03: theta_hat drifts (no modification, the
+#: light joints' K_D lowered 20-50x) until Y theta_hat reaches 1e2-1e5 tau_max
+IDENTIFIED_GAMMA_FACTOR = 0.03
 
 
 @runtime_checkable
@@ -387,11 +395,17 @@ class SlotineLi(Controller):
 
     def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
         """K_D held to the sampled loop gain K_D b_max Ts <= LOOP_GAIN of an
-        identification (:func:`nsmc.controllers.sizing.slope_factor`)."""
+        identification (:func:`nsmc.controllers.sizing.slope_factor`); Gamma by the
+        smallest of those factors times IDENTIFIED_GAMMA_FACTOR."""
         from .sizing import slope_factor
 
         K_D = np.broadcast_to(np.asarray(self.K_D, float), (int(self.n_joints),))
-        return {"K_D": K_D * slope_factor(K_D, identification, Ts)}
+        f = slope_factor(K_D, identification, Ts)
+        out: dict[str, Any] = {"K_D": K_D * f}
+        if self.Gamma is not None:
+            out["Gamma"] = (np.asarray(self.Gamma, float) * float(np.min(f))
+                            * IDENTIFIED_GAMMA_FACTOR)
+        return out
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         m = joint_count(self.name, self.n_joints)

@@ -46,6 +46,11 @@ K1_TIME = 0.1
 #: sizing rule: the torque to compensate sweeps this fraction of tau_max at the
 #: reference's rate, L = L_FRACTION tau_max omega
 L_FRACTION = 0.1
+#: with an identification, k1 is this multiple of the rule's ...
+IDENTIFIED_K1_RAISE = 3.0
+#: ... capped so that the sampled limit cycle's torque b_max Ts G_v k1^2 / 2 stays
+#: within this fraction of tau_max
+IDENTIFIED_CHATTER = 0.1
 
 # p = [m, Ts, has_model, G (m x 2m), k1 (m), k2 (m), v_limit (m)];  s = [v (m)]
 P_HEADER = 3
@@ -156,6 +161,22 @@ class SuperTwisting(Controller):
         """Model-free, sized for ``plant`` from its torque limits, the ``reference``'s
         maxima and ``Ts`` (:func:`super_twisting_gains`; v_limit = tau_max)."""
         return _sized(cls, plant, Ts, reference, None, hyper)
+
+    def sized_to(self, identification: Any, Ts: float) -> dict[str, Any]:
+        """Model-free form only: k1 raised IDENTIFIED_K1_RAISE-fold, but capped so that
+        the sampled limit cycle's torque b_max Ts G_v k1^2 / 2 (the k1 term's one-sample
+        overshoot) stays <= IDENTIFIED_CHATTER tau_max (docs/identification.md)."""
+        if self.nominal is not None:
+            return {}
+        m = int(self.n_joints)
+        tau = np.asarray(identification.tau_max, float)
+        if not np.all(np.isfinite(tau)):
+            return {}
+        k1 = np.broadcast_to(np.asarray(self.k1, float), (m,))
+        G = default_surface(m) if self.G is None else np.asarray(self.G, float)
+        Gv = np.diag(G[:, m:])
+        cap = np.sqrt(2.0 * IDENTIFIED_CHATTER * tau / (identification.b_max * Ts * Gv))
+        return {"k1": np.minimum(IDENTIFIED_K1_RAISE * k1, cap)}
 
     @property
     def capabilities(self) -> Capabilities:
