@@ -57,9 +57,12 @@ N_EXCITATION = 400
 #: that lowered K_D,j: the min keeps the averaged parameter-error dynamics' fastest
 #: mode no faster than 1 / T_a at the lowered K_D (Gamma was sized at the torque-sized
 #: one); the factor slows it further. On the generated arms (population seeds 1-4, 80
-#: arms, 8 cycles) saturation after the 3rd cycle stays <= 5 % on 59 / 64 / 71 / 75 of 80
-#: with Gamma unchanged / factor 1 / 0.1 / 0.03: theta_hat drifts (no modification, the
-#: light joints' K_D lowered 20-50x) until Y theta_hat reaches 1e2-1e5 tau_max
+#: arms, 8 cycles) saturation after the 3rd cycle stays <= 5 % on 59 / 64 / 71 / 75 / 78
+#: of 80 with Gamma unchanged / factor 1 / 0.1 / 0.03 / 0.01: theta_hat drifts (no
+#: modification, the light joints' K_D lowered 20-50x) until Y theta_hat reaches
+#: 1e2-1e5 tau_max. No plateau: the count rises as the law nears a PD (pd: 77), and the
+#: final error with it (4.8x / 5.6x the lowered-K_D rule's at 0.03 / 0.01); 0.03 is the
+#: largest factor measured that meets 72 of 80
 IDENTIFIED_GAMMA_FACTOR = 0.03
 
 

@@ -46,10 +46,15 @@ K1_TIME = 0.1
 #: sizing rule: the torque to compensate sweeps this fraction of tau_max at the
 #: reference's rate, L = L_FRACTION tau_max omega
 L_FRACTION = 0.1
-#: with an identification, k1 is this multiple of the rule's ...
+#: with an identification, k1 is this multiple of the rule's (too weak on the heavy
+#: joints: S up to 50 rad/s and 1 rad errors on the arms that saturate) ...
 IDENTIFIED_K1_RAISE = 3.0
 #: ... capped so that the sampled limit cycle's torque b_max Ts G_v k1^2 / 2 stays
-#: within this fraction of tau_max
+#: within this fraction of tau_max. On the generated arms (population seeds 1-4, 80
+#: arms, 8 cycles) saturation after the 3rd cycle stays <= 5 % on 59 of 80 with the rule's
+#: k1; with raise / cap 2 / 0.05: 66, 3 / 0.05: 70, 5 / 0.05: 71, 3 / 0.02: 68,
+#: 3 / 0.1: 77, 3 / 0.2: 76, 2 / 0.1: 71, 5 / 0.1: 77, 3 / no cap: 61 (the light
+#: joints chatter into the limits)
 IDENTIFIED_CHATTER = 0.1
 
 # p = [m, Ts, has_model, G (m x 2m), k1 (m), k2 (m), v_limit (m)];  s = [v (m)]
