@@ -40,6 +40,7 @@ bench: $(STAMP)  ## speed benchmarks (ratios against references measured in the 
 	$(BIN)/python benchmarks/bench.py --json results/bench.json
 	$(BIN)/python benchmarks/step_times.py --json results/step_times.json
 	$(BIN)/python benchmarks/c_step.py --json results/c_step.json
+	$(BIN)/python benchmarks/c_loop.py --json results/c_loop.json
 
 bench-compare: $(STAMP)  ## this checkout against another: make bench-compare BASE=<other>/src
 	@test -n "$(BASE)" || { echo "usage: make bench-compare BASE=<src folder of another checkout>" >&2; exit 2; }
