@@ -83,25 +83,49 @@ def arm_tau_max(p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _inertia(p, q1):
-    """(M11, M12, M22) at elbow angle q1 (the p4 terms only where p4 != 0)."""
-    c2 = math.cos(q1)
+def _params(p):
+    """The flat parameter vector p as a tuple of its N_ARM_PARAMS numbers. The RK4 step
+    reads the parameters from it: a tuple is a value, while each inlined use of the
+    array p takes and drops a reference count (an atomic update) around the calls."""
+    return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11],
+            p[12], p[13], p[14], p[15], p[16], p[17])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _inertia_sc(p, c2, s2):
+    """(M11, M12, M22) from c2 = cos q2 and s2 = sin q2 (read only where p4 != 0)."""
     m11 = p[_P_P1] + 2.0 * p[_P_P3] * c2
     m12 = p[_P_P2] + p[_P_P3] * c2
     if p[_P_P4] != 0.0:
-        s2 = math.sin(q1)
         m11 += 2.0 * p[_P_P4] * s2
         m12 += p[_P_P4] * s2
     return m11, m12, p[_P_P2]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _inertia(p, q1):
+    """(M11, M12, M22) at elbow angle q1 (the p4 terms only where p4 != 0)."""
+    c2 = math.cos(q1)
+    s2 = math.sin(q1) if p[_P_P4] != 0.0 else 0.0
+    return _inertia_sc(p, c2, s2)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _coriolis_h_sc(p, s2, c2):
+    """h(q2) = p3 sin q2 - p4 cos q2 from s2 = sin q2 and c2 = cos q2 (read only where
+    p4 != 0)."""
+    s = p[_P_P3] * s2
+    if p[_P_P4] != 0.0:
+        s -= p[_P_P4] * c2
+    return s
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _coriolis_h(p, q1):
     """h(q2) = p3 sin q2 - p4 cos q2 = -dM12/dq2 (the p4 term only where p4 != 0)."""
-    s = p[_P_P3] * math.sin(q1)
-    if p[_P_P4] != 0.0:
-        s -= p[_P_P4] * math.cos(q1)
-    return s
+    s2 = math.sin(q1)
+    c2 = math.cos(q1) if p[_P_P4] != 0.0 else 0.0
+    return _coriolis_h_sc(p, s2, c2)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -142,7 +166,7 @@ def arm_coriolis_matrix(p, q, dq, C):
     C[1, 1] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _coulomb_kinetic(p, i, v):
     fc = p[_P_FC + i]
     if p[_P_FRICTION_MODE] == 1.0:
@@ -194,8 +218,12 @@ def arm_bias(p, q, dq, h):
 @njit(cache=True, inline="always", error_model="numpy")
 def _forward_dynamics(p, q0, q1, dq0, dq1, tau0, tau1):
     """(q1'', q2'') = M^-1 (tau - C q' - g - f) from scalars; Karnopp stiction in the
-    band (it holds against the net torque, gravity included)."""
-    s = _coriolis_h(p, q1)
+    band (it holds against the net torque, gravity included). p: the parameter vector
+    or its tuple (:func:`_params`). sin q2 and cos q2 are taken side by side, so that
+    LLVM makes them one ``sincos`` call."""
+    s2 = math.sin(q1)
+    c2 = math.cos(q1)
+    s = _coriolis_h_sc(p, s2, c2)
     r0 = tau0 - (-s * dq1 * dq0 - s * (dq0 + dq1) * dq1)
     r1 = tau1 - (s * dq0 * dq0)
     if p[_P_GRAVITY] != 0.0:
@@ -219,7 +247,7 @@ def _forward_dynamics(p, q0, q1, dq0, dq1, tau0, tau1):
     else:
         fcoul = _coulomb_kinetic(p, 1, dq1)
     r1 -= fv + fcoul
-    m11, m12, m22 = _inertia(p, q1)
+    m11, m12, m22 = _inertia_sc(p, c2, s2)
     det = m11 * m22 - m12 * m12
     return (m22 * r0 - m12 * r1) / det, (-m12 * r0 + m11 * r1) / det
 
@@ -243,28 +271,30 @@ def arm_inverse_dynamics(p, q, dq, ddq, tau):
 def arm_rk4_step(p, x, tau, h):
     """Advance x = [q1, q2, q1', q2'] in place by one RK4 step of length h, tau held.
 
-    The stages live in registers: no scratch, no allocation.
+    The stages live in registers: no scratch, no allocation; the parameters are read
+    once, into a tuple.
     """
+    pv = _params(p)
     t0 = tau[0]
     t1 = tau[1]
     x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
     # stage 1
-    a10, a11 = _forward_dynamics(p, x0, x1, x2, x3, t0, t1)
+    a10, a11 = _forward_dynamics(pv, x0, x1, x2, x3, t0, t1)
     k1q0, k1q1 = x2, x3
     # stage 2
     k2q0 = x2 + 0.5 * h * a10
     k2q1 = x3 + 0.5 * h * a11
-    a20, a21 = _forward_dynamics(p, x0 + 0.5 * h * k1q0, x1 + 0.5 * h * k1q1, k2q0, k2q1,
+    a20, a21 = _forward_dynamics(pv, x0 + 0.5 * h * k1q0, x1 + 0.5 * h * k1q1, k2q0, k2q1,
                                  t0, t1)
     # stage 3
     k3q0 = x2 + 0.5 * h * a20
     k3q1 = x3 + 0.5 * h * a21
-    a30, a31 = _forward_dynamics(p, x0 + 0.5 * h * k2q0, x1 + 0.5 * h * k2q1, k3q0, k3q1,
+    a30, a31 = _forward_dynamics(pv, x0 + 0.5 * h * k2q0, x1 + 0.5 * h * k2q1, k3q0, k3q1,
                                  t0, t1)
     # stage 4
     k4q0 = x2 + h * a30
     k4q1 = x3 + h * a31
-    a40, a41 = _forward_dynamics(p, x0 + h * k3q0, x1 + h * k3q1, k4q0, k4q1, t0, t1)
+    a40, a41 = _forward_dynamics(pv, x0 + h * k3q0, x1 + h * k3q1, k4q0, k4q1, t0, t1)
     x[0] = x0 + (h / 6.0) * (k1q0 + 2.0 * k2q0 + 2.0 * k3q0 + k4q0)
     x[1] = x1 + (h / 6.0) * (k1q1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1)
     x[2] = x2 + (h / 6.0) * (a10 + 2.0 * a20 + 2.0 * a30 + a40)

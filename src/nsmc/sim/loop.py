@@ -251,6 +251,13 @@ def arm_closed_loop(ref, plant, control, signals, options, memory, records):
     M = np.zeros((m, m))
     h = np.zeros(m)
     diag = np.zeros(out_diag.shape[-1])
+    # sample k's rows of the reference and the noise, copied into these buffers: a row
+    # view (qd[k]) would be a new array per sample, its reference count taken and
+    # dropped around each call it is passed to (about 12 % of the loop, measured)
+    qd_k = np.zeros(m)
+    dqd_k = np.zeros(m)
+    ddqd_k = np.zeros(m)
+    noise_k = np.zeros(noise.shape[-1])
     h_sub = Ts / substeps
     p = p_now
     tau_max = tau_max_now
@@ -260,12 +267,19 @@ def arm_closed_loop(ref, plant, control, signals, options, memory, records):
         if k == k_change:
             p = p_after
             tau_max = tau_max_after
-        sense(k0 + k, x, m, quant, vel_mode, Ts, noise[k if use_noise else 0], use_noise,
-              qm_prev, qm, dqm, lev_L, est)
+        if use_noise or k == 0:
+            for i in range(noise_k.shape[0]):
+                noise_k[i] = noise[k if use_noise else 0, i]
+        sense(k0 + k, x, m, quant, vel_mode, Ts, noise_k, use_noise, qm_prev, qm, dqm,
+              lev_L, est)
         if needs_model:
             arm_mass_matrix(p_nominal, qm, M)
             arm_bias(p_nominal, qm, dqm, h)
-        ref(cp, cs, ts[k], qm, dqm, qd[k], dqd[k], ddqd[k], M, h, tau_cmd, diag)
+        for i in range(m):
+            qd_k[i] = qd[k, i]
+            dqd_k[i] = dqd[k, i]
+            ddqd_k[i] = ddqd[k, i]
+        ref(cp, cs, ts[k], qm, dqm, qd_k, dqd_k, ddqd_k, M, h, tau_cmd, diag)
         actuate(tau_cmd, u_prev, delay, saturate, tau_max, applied)
         bad = record_sample(k if record else 0, x, applied, tau_cmd, qm, dqm, diag, out_q,
                             out_dq, out_u, out_ucmd, out_qm, out_dqm, out_diag)
