@@ -752,7 +752,7 @@ def report(doc: dict[str, Any]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--json", help="also write the figures here (JSON)")
     ap.add_argument("--cc", default="cc", help="C compiler (default cc)")
     ap.add_argument("--repeats", type=int, default=REPEATS,
