@@ -14,10 +14,9 @@ temporary folder with the controller's export) runs that loop:
   compiled as its own translation unit);
 * the arm's forward dynamics and RK4 step transcribed from
   ``src/nsmc/plants/two_link.py`` (``_inertia``, ``_coriolis_h``, ``_gravity``,
-  ``_coulomb_kinetic``, ``_forward_dynamics``, ``_rk4_step``), same operations in the
-  same order, reading the arm's flat parameter vector at run time as the numba loop
-  does (gcc makes the sin and cos of q2 one ``sincos`` call, as LLVM does for the
-  numba side);
+  ``_coulomb_kinetic``, ``_forward_dynamics``, ``arm_rk4_step``), same operations in
+  the same order, reading the arm's flat parameter vector at run time as the numba
+  loop does;
 * the sequence of ``nsmc.sim.loop.arm_closed_loop`` for these options: measured
   q = q, q' = q' + 0.0 (``sense`` without quantisation or noise), the step, the clamp
   (``actuate``), the records of every sample (q, q', u, u_cmd, measured q, q', the 18

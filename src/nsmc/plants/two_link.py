@@ -267,9 +267,17 @@ def arm_inverse_dynamics(p, q, dq, ddq, tau):
     tau[1] += m12 * ddq[0] + m22 * ddq[1]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _rk4_step(pv, x0, x1, x2, x3, t0, t1, h):
-    """One RK4 step of length h from (x0, x1, x2, x3) under (t0, t1): the new state."""
+@njit(cache=True, error_model="numpy")
+def arm_rk4_step(p, x, tau, h):
+    """Advance x = [q1, q2, q1', q2'] in place by one RK4 step of length h, tau held.
+
+    The stages live in registers: no scratch, no allocation; the parameters are read
+    once, into a tuple.
+    """
+    pv = _params(p)
+    t0 = tau[0]
+    t1 = tau[1]
+    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
     # stage 1
     a10, a11 = _forward_dynamics(pv, x0, x1, x2, x3, t0, t1)
     k1q0, k1q1 = x2, x3
@@ -287,37 +295,10 @@ def _rk4_step(pv, x0, x1, x2, x3, t0, t1, h):
     k4q0 = x2 + h * a30
     k4q1 = x3 + h * a31
     a40, a41 = _forward_dynamics(pv, x0 + h * k3q0, x1 + h * k3q1, k4q0, k4q1, t0, t1)
-    return (x0 + (h / 6.0) * (k1q0 + 2.0 * k2q0 + 2.0 * k3q0 + k4q0),
-            x1 + (h / 6.0) * (k1q1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1),
-            x2 + (h / 6.0) * (a10 + 2.0 * a20 + 2.0 * a30 + a40),
-            x3 + (h / 6.0) * (a11 + 2.0 * a21 + 2.0 * a31 + a41))
-
-
-@njit(cache=True, error_model="numpy")
-def arm_rk4_step(p, x, tau, h):
-    """Advance x = [q1, q2, q1', q2'] in place by one RK4 step of length h, tau held.
-
-    The stages live in registers: no scratch, no allocation; the parameters are read
-    once, into a tuple.
-    """
-    x[0], x[1], x[2], x[3] = _rk4_step(_params(p), x[0], x[1], x[2], x[3], tau[0], tau[1],
-                                       h)
-
-
-@njit(cache=True, error_model="numpy")
-def arm_rk4_steps(p, x, tau, h, n):
-    """``n`` calls of :func:`arm_rk4_step` (tau held over all of them) in one: the
-    parameters read once and the state kept in registers between the steps."""
-    pv = _params(p)
-    t0 = tau[0]
-    t1 = tau[1]
-    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
-    for _ in range(n):
-        x0, x1, x2, x3 = _rk4_step(pv, x0, x1, x2, x3, t0, t1, h)
-    x[0] = x0
-    x[1] = x1
-    x[2] = x2
-    x[3] = x3
+    x[0] = x0 + (h / 6.0) * (k1q0 + 2.0 * k2q0 + 2.0 * k3q0 + k4q0)
+    x[1] = x1 + (h / 6.0) * (k1q1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1)
+    x[2] = x2 + (h / 6.0) * (a10 + 2.0 * a20 + 2.0 * a30 + a40)
+    x[3] = x3 + (h / 6.0) * (a11 + 2.0 * a21 + 2.0 * a31 + a41)
 
 
 @njit(cache=True, error_model="numpy")

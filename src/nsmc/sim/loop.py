@@ -25,11 +25,10 @@ import numpy as np
 from numba import prange
 
 from ..compiled import KernelRef, kernel, source_files
-from ..plants.two_link import arm_bias, arm_mass_matrix, arm_rk4_step, arm_rk4_steps
+from ..plants.two_link import arm_bias, arm_mass_matrix, arm_rk4_step
 
 # the arm's kernels compiled into the loop beside the controller's
-ARM_KERNEL_SOURCES = tuple(source_files(arm_rk4_step, arm_rk4_steps, arm_mass_matrix,
-                                         arm_bias))
+ARM_KERNEL_SOURCES = tuple(source_files(arm_rk4_step, arm_mass_matrix, arm_bias))
 _REFS: dict[str, KernelRef] = {}
 
 
@@ -293,13 +292,14 @@ def arm_closed_loop(ref, plant, control, signals, options, memory, records):
         if bad:
             status = STATUS_BAD_TORQUE
             break
-        if use_dist:
-            for j in range(substeps):
+        for j in range(substeps):
+            if use_dist:
                 for i in range(m):
                     taus[i] = applied[i] + dist[k, j, i]
-                arm_rk4_step(p, x, taus, h_sub)
-        else:
-            arm_rk4_steps(p, x, applied, h_sub, substeps)
+            else:
+                for i in range(m):
+                    taus[i] = applied[i]
+            arm_rk4_step(p, x, taus, h_sub)
         status = state_status(x, max_q, max_dq)
         if status != STATUS_OK:
             break
