@@ -33,17 +33,6 @@ BATCH_CHUNK = 200  # runs per batch call; a repeat alternates its chunks between
 QUIET_CORES = 0.2  # background CPU (cores) above which a repeat counts as disturbed
 
 
-def _busy_ticks() -> int | None:
-    """Busy CPU time of the whole machine (incl. steal), clock ticks; None if unknown."""
-    try:
-        with open("/proc/stat") as fh:
-            f = [int(x) for x in fh.readline().split()[1:9]]
-    except (OSError, ValueError):
-        return None
-    user, nice, system, _idle, _iowait, irq, softirq, steal = f
-    return user + nice + system + irq + softirq + steal
-
-
 def _process_ticks(pid: int) -> int | None:
     """CPU time (user + system, all threads) of process ``pid``, clock ticks."""
     try:
@@ -101,9 +90,9 @@ class Worker:
         machine used meanwhile: busy time of all CPUs less this worker's (from /proc,
         10 ms ticks; None where unavailable). Contention outside this OS (other virtual
         machines on the host) is not seen."""
-        t0, busy0, own0 = time.perf_counter(), _busy_ticks(), _process_ticks(self.proc.pid)
+        t0, busy0, own0 = time.perf_counter(), bm.busy_ticks(), _process_ticks(self.proc.pid)
         result = self.call(op, cpu, **args)
-        t1, busy1, own1 = time.perf_counter(), _busy_ticks(), _process_ticks(self.proc.pid)
+        t1, busy1, own1 = time.perf_counter(), bm.busy_ticks(), _process_ticks(self.proc.pid)
         if busy0 is None or busy1 is None or own0 is None or own1 is None:
             return result, t1 - t0, None
         others = (busy1 - busy0) - (own1 - own0)
@@ -178,9 +167,9 @@ def run_comparison(old_src: Path, new_src: Path, *, repeats: int = 7, quick: boo
             for phase in ("empty", "warm"):
                 for k in (LABELS if i % 2 == 0 else LABELS[::-1]):
                     log(f"cold start {i + 1}/{cold_repeats}, {phase} cache: {k}")
-                    busy0, own0 = _busy_ticks(), _children_seconds()
+                    busy0, own0 = bm.busy_ticks(), _children_seconds()
                     cold[phase][k].append(bm.reproduce_quick(srcs[k], caches[k], scratch))
-                    busy1, own1 = _busy_ticks(), _children_seconds()
+                    busy1, own1 = bm.busy_ticks(), _children_seconds()
                     cold_bg[phase][k].append(
                         None if busy0 is None or busy1 is None else max(
                             (busy1 - busy0) / os.sysconf("SC_CLK_TCK") - (own1 - own0), 0.0)

@@ -52,6 +52,18 @@ SCENARIO = {"plant": "TwoLinkArm.paper()", "controller": "NSMC.paper(nn2_increme
             "duration_s": DURATION, "Ts_s": TS, "substeps": SUBSTEPS}
 
 
+def busy_ticks() -> int | None:
+    """Busy CPU time of the whole machine (user, nice, system, irq, softirq, steal),
+    clock ticks; None if unknown (no /proc/stat)."""
+    try:
+        with open("/proc/stat") as fh:
+            f = [int(x) for x in fh.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    user, nice, system, _idle, _iowait, irq, softirq, steal = f
+    return user + nice + system + irq + softirq + steal
+
+
 def timed(fn: Callable[[], Any], repeats: int) -> list[float]:
     """Wall times (s) of ``repeats`` calls of ``fn``."""
     times = []

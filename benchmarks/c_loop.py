@@ -609,16 +609,6 @@ def check(work: Path, cc: str = "cc", duration: float = bm.DURATION) -> dict[str
 # --------------------------------------------------------------------------------------
 # timing
 # --------------------------------------------------------------------------------------
-def _busy_ticks() -> int | None:
-    """Busy CPU time of the whole machine (incl. steal), clock ticks."""
-    try:
-        with open("/proc/stat") as fh:
-            f = [int(x) for x in fh.readline().split()[1:9]]
-    except (OSError, ValueError):
-        return None
-    return f[0] + f[1] + f[2] + f[5] + f[6] + f[7]
-
-
 def _own_seconds() -> float:
     t = os.times()
     return t.user + t.system + t.children_user + t.children_system
@@ -679,7 +669,7 @@ def measure(repeats: int, calls: int, cc: str, work: Path,
             cpu = cpus[r % len(cpus)]
             _pin(cpu)
             order = list(ops) if r % 2 == 0 else list(reversed(ops))
-            busy0, own0, w0 = _busy_ticks(), _own_seconds(), time.perf_counter()
+            busy0, own0, w0 = bm.busy_ticks(), _own_seconds(), time.perf_counter()
             rep: dict[str, Any] = {"cpu": cpu, "order": order}
             for name in order:
                 runs = ops[name]()
@@ -687,7 +677,7 @@ def measure(repeats: int, calls: int, cc: str, work: Path,
                 rep[name + "_cpu_runs"] = [c for _, c in runs]
                 rep[name] = statistics.fmean(w for w, _ in runs)
                 rep[name + "_cpu"] = statistics.fmean(c for _, c in runs)
-            busy1, own1, w1 = _busy_ticks(), _own_seconds(), time.perf_counter()
+            busy1, own1, w1 = bm.busy_ticks(), _own_seconds(), time.perf_counter()
             if busy0 is not None and busy1 is not None:
                 tick = os.sysconf("SC_CLK_TCK")
                 rep["other_cores"] = max(0.0, ((busy1 - busy0) / tick - (own1 - own0))
