@@ -15,6 +15,7 @@ slots and offsets declared here.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import namedtuple
 from typing import Any
@@ -129,8 +130,10 @@ def nsmc_p_offsets(m):
                         o_rate_b, end)
 
 
+@functools.lru_cache(maxsize=64)
 def param_layout(m: int) -> ParamLayout:
-    """:data:`PARAMS` with its blocks for m joints."""
+    """:data:`PARAMS` with its blocks for m joints (one per joint count: a layout is
+    read, never changed, and building one is a third of a reset's time)."""
     shapes = nsmc_param_shapes.py_func(m)
     return PARAMS.with_blocks([(name, (size,), _BLOCK_PACK.get(name))
                                for name, size in zip(PARAM_BLOCKS, shapes, strict=True)])
