@@ -231,7 +231,7 @@ def test_rbf_smc_rate_and_output_bound(ur10):
 def test_slotine_li_gamma_lowered_with_kd(ur10):
     """Gamma x the smallest K_D factor: the averaged parameter-error dynamics' fastest
     mode stays no faster than 1 / T_a after K_D is lowered."""
-    from nsmc.controllers.slotine_li import excitation
+    from nsmc.controllers.slotine_li import IDENTIFIED_GAMMA_FACTOR, excitation
 
     plant, ref, Ts, ident = ur10
     m = plant.n_joints
@@ -241,7 +241,7 @@ def test_slotine_li_gamma_lowered_with_kd(ur10):
     assert f.min() < 1
     g = np.asarray(c.get_params()["Gamma"])
     np.testing.assert_allclose(g, np.asarray(before.get_params()["Gamma"]) * f.min()
-                               * _slotine_extra(), rtol=1e-12)
+                               * IDENTIFIED_GAMMA_FACTOR, rtol=1e-12)
     # lambda_max(Gamma A) along the reference, A = mean Y' K_D^-1 Y at the lowered K_D
     reg = c._regressor_fn(m)
     q, dq, ddq = excitation(ref, m)
@@ -254,12 +254,6 @@ def test_slotine_li_gamma_lowered_with_kd(ur10):
     # at the torque-sized Gamma it would be faster: the check can fail
     g0 = np.sqrt(np.asarray(before.get_params()["Gamma"]))
     assert np.linalg.eigvalsh(g0[:, None] * A * g0[None, :])[-1] > 1.0 / c.adaptation_time
-
-
-def _slotine_extra():
-    from nsmc.controllers import slotine_li
-
-    return slotine_li.IDENTIFIED_GAMMA_FACTOR
 
 
 def test_super_twisting_k1_capped_by_its_limit_cycle(ur10):

@@ -234,9 +234,8 @@ class FEL(Controller):
         from .sizing import slope_factor
 
         K_D = np.broadcast_to(np.asarray(self.K_D, float), (int(self.n_joints),))
-        out: dict[str, Any] = {"K_D": K_D * slope_factor(K_D, identification, Ts)}
-        out["learning_time"] = max(float(self.learning_time), IDENTIFIED_LEARNING_TIME)
-        return out
+        return {"K_D": K_D * slope_factor(K_D, identification, Ts),
+                "learning_time": max(float(self.learning_time), IDENTIFIED_LEARNING_TIME)}
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         m = joint_count(self.name, self.n_joints)

@@ -301,18 +301,17 @@ class RBFSMC(Controller):
         Gv = np.diag(np.asarray(self.G, float)[:, m:])
         f = slope_factor(Gv * (K_D + K / float(self.boundary_layer)), identification, Ts)
         gamma = np.broadcast_to(np.asarray(self.gamma, float), (m,))
-        sigma = np.broadcast_to(np.asarray(self.sigma, float), (m,))
-        tau = np.asarray(identification.tau_max, float)
-        ueq = np.asarray(identification.ueq_peak, float)
-        phi_sq = m * _PHI_SQ_PER_DIM ** N_INPUTS
-        bound = np.clip(IDENTIFIED_OUTPUT_BOUND * ueq, RULE_OUTPUT_FLOOR * tau,
-                        RULE_OUTPUT_BOUND * tau)
-        with np.errstate(divide="ignore"):
-            sig = np.where(np.isfinite(bound) & (bound > 0), phi_sq / bound, sigma)
-        if self.modification != "e":  # sigma-modification: its sigma bounds W, not this
-            sig = sigma
         # gamma with K_D, so Gamma ||Phi||^2 = RULE_RATE K_D still holds
-        out: dict[str, Any] = {"K_D": K_D * f, "K": K * f, "gamma": gamma * f, "sigma": sig}
+        out: dict[str, Any] = {"K_D": K_D * f, "K": K * f, "gamma": gamma * f}
+        if self.modification == "e":  # sigma-modification: its sigma bounds W, not this
+            bound = np.clip(IDENTIFIED_OUTPUT_BOUND
+                            * np.asarray(identification.ueq_peak, float),
+                            RULE_OUTPUT_FLOOR * np.asarray(identification.tau_max, float),
+                            RULE_OUTPUT_BOUND * np.asarray(identification.tau_max, float))
+            sigma = np.broadcast_to(np.asarray(self.sigma, float), (m,))
+            with np.errstate(divide="ignore"):
+                out["sigma"] = np.where(np.isfinite(bound) & (bound > 0),
+                                        m * _PHI_SQ_PER_DIM ** N_INPUTS / bound, sigma)
         return out
 
     def _build(self, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
